@@ -1,0 +1,1 @@
+"""panto_control: contact-force control of the pantograph/catenary system."""

@@ -1,0 +1,39 @@
+"""A discrete PID law on the contact force (ROS-free), the example feedback controller.
+
+u_k = -(kp e_k + ki dt sum_{j<=k} e_j + kd (e_k - e_{k-1}) / dt),  e_k = F_k - F_ref,
+clamped to +-u_max with conditional integration (anti-windup). The sign: a positive u
+pushes the pan-head up, which raises F (eq. 88), so F above the set point asks for u < 0.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+
+@dataclass
+class ContactForcePid:
+    """PID on e = F - F_ref [N] giving the actuator force u [N]."""
+
+    kp: float = 0.5          # [N/N]
+    ki: float = 2.0          # [1/s]
+    kd: float = 0.0          # [s]
+    setpoint: float = -30.0  # F_ref [N]
+    u_max: float = 1000.0    # [N]
+    dt: float = 0.02         # [s]
+    integral: float = 0.0
+    previous_error: float = math.nan
+
+    def update(self, force: float) -> float:
+        """The command for the step that starts at the stamp of ``force``."""
+        error = force - self.setpoint
+        derivative = 0.0 if math.isnan(self.previous_error) else \
+            (error - self.previous_error) / self.dt
+        self.previous_error = error
+        candidate = self.integral + error * self.dt
+        u = -(self.kp * error + self.ki * candidate + self.kd * derivative)
+        if abs(u) <= self.u_max:
+            self.integral = candidate                   # integrate only when unsaturated
+        else:
+            u = math.copysign(self.u_max, u)
+        return u

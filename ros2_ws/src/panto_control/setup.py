@@ -1,0 +1,39 @@
+"""ament_python package panto_control (built by colcon; see the repository README)."""
+
+from glob import glob
+import os
+
+from setuptools import find_packages, setup
+
+package_name = 'panto_control'
+
+
+def share(subdir, *patterns):
+    """Data files of ``subdir`` matching ``patterns``, installed under share/<package>."""
+    files = sorted(f for p in patterns for f in glob(os.path.join(subdir, p)))
+    return (os.path.join('share', package_name, subdir), files)
+
+
+setup(
+    name=package_name,
+    version='0.1.0',
+    packages=find_packages(exclude=['test', 'tests']),
+    data_files=[
+        ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
+        ('share/' + package_name, ['package.xml']),
+        share('config', '*.yaml', '*.csv'),
+        share('launch', '*.py'),
+    ],
+    install_requires=['setuptools'],
+    zip_safe=False,
+    maintainer='panto maintainers',
+    maintainer_email='panto@example.com',
+    description='Contact-force control nodes of the pantograph/catenary system.',
+    license='Apache-2.0',
+    entry_points={
+        'console_scripts': [
+            'feedforward = panto_control.feedforward_node:main',
+            'contact_force_pid = panto_control.contact_force_pid_node:main',
+        ],
+    },
+)

@@ -1,0 +1,1 @@
+"""panto_sim: pantograph/catenary simulation (model, nodes, command line)."""

@@ -1,0 +1,164 @@
+"""ROS-free logic of the hardware-in-the-loop simulator: input buffers keyed by step, the
+command gate (validation and saturation), timeout policies and run statistics.
+
+The simulator node (:mod:`panto_sim.simulator_node`) is thin glue around these classes.
+
+Step matching
+-------------
+Every stamped input is assigned to the integration step ``k = round(stamp / dt)`` of its
+simulation-time stamp (the ``step`` field is informational, so controllers in any language
+only have to copy the stamp of the contact force they answer). A command stamped ``t_k``
+applies over ``[t_k, t_k + dt)``; a support sample stamped ``t_k`` carries the RK4 stage
+values of that step.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+#: Timeout policies of lockstep mode (parameter ``timeout_policy``).
+POLICY_HOLD = 'hold'      # keep the last valid command / support sample and go on
+POLICY_ZERO = 'zero'      # use u = 0 (commands) / the analytic-free zero support (s = 0)
+POLICY_STOP = 'stop'      # stop the run with an error
+TIMEOUT_POLICIES = (POLICY_HOLD, POLICY_ZERO, POLICY_STOP)
+
+#: What to do with a command beyond +-u_max (parameter ``command_limit_policy``).
+LIMIT_SATURATE = 'saturate'
+LIMIT_REJECT = 'reject'
+LIMIT_POLICIES = (LIMIT_SATURATE, LIMIT_REJECT)
+
+MODES = ('lockstep', 'realtime')
+
+
+def step_of_stamp(stamp_ns: int, dt: float) -> int:
+    """Integration step of a simulation-time stamp [ns] on the grid of step dt [s]."""
+    return int(round(stamp_ns * 1e-9 / dt))
+
+
+def stamp_of_step(step: int, dt: float) -> tuple:
+    """(sec, nanosec) of t_k = k dt, rounded to the nanosecond."""
+    total = int(round(step * dt * 1e9))
+    return total // 1_000_000_000, total % 1_000_000_000
+
+
+class StepBuffer:
+    """Values keyed by integration step, bounded to ``capacity`` entries.
+
+    ``put`` ignores (and counts) values for steps already consumed ("stale"), and replaces a
+    duplicate for a pending step (the newest wins, counted as ``duplicates``).
+    """
+
+    def __init__(self, capacity: int = 100_000):
+        self.capacity = capacity
+        self.items = {}
+        self.consumed_upto = -1       # steps <= this were used or given up
+        self.received = 0
+        self.stale = 0
+        self.duplicates = 0
+        self.latest_step = -1         # largest step received
+        self.latest_value = None
+
+    def put(self, step: int, value) -> bool:
+        self.received += 1
+        if step <= self.consumed_upto:
+            self.stale += 1
+            return False
+        if step in self.items:
+            self.duplicates += 1
+        self.items[step] = value
+        if step >= self.latest_step:
+            self.latest_step, self.latest_value = step, value
+        if len(self.items) > self.capacity:
+            del self.items[min(self.items)]
+        return True
+
+    def has(self, step: int) -> bool:
+        return step in self.items
+
+    def take(self, step: int):
+        """Remove and return the value for ``step`` (None if absent); older ones dropped."""
+        value = self.items.pop(step, None)
+        for old in [s for s in self.items if s < step]:
+            del self.items[old]
+        self.consumed_upto = max(self.consumed_upto, step)
+        return value
+
+    def latest_at_or_before(self, step: int):
+        """Newest value with key <= step (realtime zero-order hold); None if none."""
+        keys = [s for s in self.items if s <= step]
+        if not keys:
+            return None
+        best = max(keys)
+        value = self.items[best]
+        for old in keys:
+            if old < best:
+                del self.items[old]
+        return best, value
+
+
+@dataclass
+class CommandGate:
+    """Validates actuator commands before they can reach the integrator.
+
+    Non-finite values are rejected; values beyond +-u_max are saturated or rejected
+    according to ``limit_policy``. Counters are reported in /diagnostics.
+    """
+
+    u_max: float = 1000.0
+    limit_policy: str = LIMIT_SATURATE
+    rejected_nonfinite: int = 0
+    rejected_limit: int = 0
+    saturated: int = 0
+
+    def filter(self, value: float):
+        """(accepted value or None, reason string or '')."""
+        if not math.isfinite(value):
+            self.rejected_nonfinite += 1
+            return None, f'non-finite command {value!r} rejected'
+        if abs(value) > self.u_max:
+            if self.limit_policy == LIMIT_REJECT:
+                self.rejected_limit += 1
+                return None, f'command {value:g} N beyond u_max = {self.u_max:g} N rejected'
+            self.saturated += 1
+            return math.copysign(self.u_max, value), ''
+        return value, ''
+
+
+@dataclass
+class RunStats:
+    """Counters and timing of a run, summarized for /diagnostics."""
+
+    dt: float
+    steps_done: int = 0
+    deadline_misses: int = 0
+    max_lateness: float = 0.0
+    commands_used: int = 0
+    commands_missed: int = 0
+    support_missed: int = 0
+    max_constraint_pos: float = 0.0
+    max_constraint_vel: float = 0.0
+    wall_start: float = field(default_factory=time.perf_counter)
+    _last_report_wall: float = 0.0
+    _last_report_steps: int = 0
+
+    def record_step(self, constraint_pos: float, constraint_vel: float) -> None:
+        self.steps_done += 1
+        self.max_constraint_pos = max(self.max_constraint_pos, constraint_pos)
+        self.max_constraint_vel = max(self.max_constraint_vel, constraint_vel)
+
+    def record_lateness(self, lateness: float, tolerance: float) -> None:
+        self.max_lateness = max(self.max_lateness, lateness)
+        if lateness > tolerance:
+            self.deadline_misses += 1
+
+    def rates(self, now: float | None = None) -> tuple:
+        """(step rate since the last call [1/s], overall real-time factor)."""
+        now = time.perf_counter() if now is None else now
+        span = now - (self._last_report_wall or self.wall_start)
+        rate = (self.steps_done - self._last_report_steps) / span if span > 0 else 0.0
+        self._last_report_wall, self._last_report_steps = now, self.steps_done
+        elapsed = now - self.wall_start
+        rtf = self.steps_done * self.dt / elapsed if elapsed > 0 else 0.0
+        return rate, rtf

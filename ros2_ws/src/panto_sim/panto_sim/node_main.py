@@ -1,0 +1,49 @@
+"""The common ``main()`` of panto's nodes: init, build, spin or run, clean shutdown.
+
+Bad parameters (:class:`panto_sim.params.ParameterError` and other ``ValueError`` raised
+while building the node) print one line ``[<node>] error: ...`` and exit with code 2;
+SIGINT/SIGTERM end the node cleanly with code 0.
+"""
+
+from __future__ import annotations
+
+import sys
+
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.experimental import EventsExecutor
+
+
+def spin(node) -> int:
+    """Spin ``node`` on an events executor until shutdown; returns 0.
+
+    (``EventsExecutor.spin()`` of rclpy 7.1 does not dispatch callbacks here; a loop of
+    ``spin_once`` does.)
+    """
+    executor = EventsExecutor()
+    executor.add_node(node)
+    while rclpy.ok():
+        executor.spin_once(timeout_sec=0.1)
+    return 0
+
+
+def run_node(factory, name, run=spin, startup_errors=(ValueError,), on_exit=None, args=None):
+    """Create the node with ``factory()`` and execute ``run(node) -> exit code``."""
+    rclpy.init(args=args)
+    node = None
+    code = 0
+    try:
+        node = factory()
+        code = run(node)
+    except startup_errors as exc:
+        print(f'[{name}] error: {exc}', file=sys.stderr)
+        code = 2 if node is None else 1
+    except (KeyboardInterrupt, ExternalShutdownException):
+        code = 0
+    finally:
+        if node is not None:
+            if on_exit is not None:
+                on_exit(node)
+            node.destroy_node()
+        rclpy.try_shutdown()
+    sys.exit(code)

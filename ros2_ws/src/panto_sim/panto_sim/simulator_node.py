@@ -1,0 +1,396 @@
+"""``panto_sim simulator``: the pantograph plant as a ROS 2 node (hardware-in-the-loop style).
+
+Integrates the model (RK4 + coordinate partitioning, :mod:`panto_sim.integrator`) at ``dt``
+and, at every step k (t_k = k dt, simulation time):
+
+1. publishes ``/clock`` = t_k (this node is the time source; peers use ``use_sim_time``);
+2. takes the support sample of step k from ``/catenary/support``: s, s_dot at the RK4 stage
+   times t_k, t_k + dt/2, t_k + dt (a sample without stage values is expanded by Taylor
+   series from s, s_dot, s_ddot);
+3. publishes ``/contact_force`` (eq. 88) for t_k;
+4. takes the command u_k of ``/pantograph/command`` stamped t_k, held over [t_k, t_k + dt)
+   (in all four RK4 stages), then publishes ``/pantograph/state`` (with that u) and
+   integrates to t_{k+1}.
+
+``mode = lockstep`` waits for the inputs of every step (deterministic); ``realtime`` paces
+the steps to the wall clock and uses the newest inputs (zero-order hold). See README,
+"Hardware-in-the-loop operation" and "Failure behaviour".
+"""
+
+from __future__ import annotations
+
+import json
+import time
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from panto_msgs.msg import ActuatorCommand, CatenaryState, ContactForce, PantographState
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.experimental import EventsExecutor
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+from std_msgs.msg import String
+
+from . import hil_core
+from .hil_core import (CommandGate, RunStats, StepBuffer, stamp_of_step, step_of_stamp)
+from .integrator import Integrator, SimulationError
+from .node_main import run_node
+from .qos import (CLOCK_QOS, CLOCK_TOPIC, COMMAND_TOPIC, CONTACT_FORCE_TOPIC,
+                  DIAGNOSTICS_QOS, DIAGNOSTICS_TOPIC, LATCHED_QOS, RUN_INFO_TOPIC,
+                  STATE_TOPIC, STREAM_QOS, SUPPORT_TOPIC)
+from .ros_params import check_unknown, declare, model_parameters
+
+#: Wall time after the discovery conditions hold before the first step [s] (endpoint match).
+DISCOVERY_SETTLE = 0.5
+#: Realtime: sleep through the executor until this long before a deadline, then spin [s].
+SPIN_MARGIN = 0.0003
+DIAGNOSTICS_PERIOD = 1.0
+
+NODE_PARAMETERS = ('mode', 'real_time_factor', 'command_timeout', 'support_timeout',
+                   'timeout_policy', 'expect_command', 'startup_timeout',
+                   'wait_for_subscribers', 'u_max', 'command_limit_policy',
+                   'deadline_tolerance')
+#: Node settings that may change while running (all others are read-only).
+RUNTIME_PARAMETERS = ('real_time_factor', 'command_timeout', 'support_timeout',
+                      'timeout_policy', 'deadline_tolerance')
+
+
+class RunStopped(RuntimeError):
+    """The run ended early by the timeout policy ``stop``."""
+
+
+def taylor_stages(s, s_dot, s_ddot, dt):
+    """Stage samples (s3, sd3) from one sample by second-order Taylor expansion."""
+    h = np.array([0.0, 0.5 * dt, dt])
+    return s + s_dot * h + 0.5 * s_ddot * h ** 2, s_dot + s_ddot * h
+
+
+class SimulatorNode(Node):
+    """The pantograph plant: publishes state, contact force and clock at every step."""
+
+    def __init__(self):
+        super().__init__('simulator')
+        # -- parameters ---------------------------------------------------------------
+        self.params = model_parameters(self)
+        self.mode = declare(self, 'mode', 'lockstep',
+                            'lockstep: wait for every input (deterministic); realtime: pace '
+                            'to the wall clock with the newest inputs', read_only=True,
+                            choices=hil_core.MODES)
+        self.real_time_factor = declare(
+            self, 'real_time_factor', 1.0, 'realtime mode: simulated seconds per wall-clock '
+            'second [-]', float_range=(1e-3, 1e3))
+        self.command_timeout = declare(
+            self, 'command_timeout', 2.0, 'lockstep: wall time to wait for the command of a '
+            'step before timeout_policy applies [s]', float_range=(0.0, 3600.0))
+        self.support_timeout = declare(
+            self, 'support_timeout', 2.0, 'lockstep: wall time to wait for the support '
+            'sample of a step before timeout_policy applies [s]', float_range=(0.0, 3600.0))
+        self.timeout_policy = declare(
+            self, 'timeout_policy', hil_core.POLICY_HOLD, 'lockstep input timeout: hold the '
+            'last value, use zero, or stop the run with an error',
+            choices=hil_core.TIMEOUT_POLICIES)
+        self.expect_command = declare(
+            self, 'expect_command', False, 'lockstep: wait for a command every step from '
+            'the start (a controller is part of the run)', read_only=True)
+        self.startup_timeout = declare(
+            self, 'startup_timeout', 30.0, 'wall time to wait at start for the catenary, '
+            'the expected controller and subscribers [s]', read_only=True,
+            float_range=(0.0, 3600.0))
+        self.wait_for_subscribers = declare(
+            self, 'wait_for_subscribers', 0, 'number of /pantograph/state subscribers '
+            '(e.g. a recorder) to wait for before the first step [-]', read_only=True,
+            int_range=(0, 1000))
+        self.u_max = declare(self, 'u_max', 1000.0, 'actuator force limit |u| <= u_max [N]',
+                             read_only=True, float_range=(0.0, 1e9))
+        self.command_limit_policy = declare(
+            self, 'command_limit_policy', hil_core.LIMIT_SATURATE, 'commands beyond u_max: '
+            'saturate to +-u_max or reject (treated as missing)', read_only=True,
+            choices=hil_core.LIMIT_POLICIES)
+        self.deadline_tolerance = declare(
+            self, 'deadline_tolerance', 0.001, 'realtime: a step published later than this '
+            'after its deadline is a deadline miss [s]', float_range=(0.0, 10.0))
+        check_unknown(self, NODE_PARAMETERS)
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+
+        self.integrator = Integrator(self.params)
+        self.dt = self.params.dt
+        self.steps = self.params.steps
+        self.gate = CommandGate(u_max=self.u_max, limit_policy=self.command_limit_policy)
+        self.commands = StepBuffer()
+        self.support = StepBuffer()
+        self.stats = RunStats(dt=self.dt)
+        self.commanded = self.expect_command
+        self.status_message = 'running'
+        self.status_level = DiagnosticStatus.OK
+
+        # -- publishers and subscriptions ---------------------------------------------
+        self.pub_clock = self.create_publisher(Clock, CLOCK_TOPIC, CLOCK_QOS)
+        self.pub_state = self.create_publisher(PantographState, STATE_TOPIC, STREAM_QOS)
+        self.pub_force = self.create_publisher(ContactForce, CONTACT_FORCE_TOPIC, STREAM_QOS)
+        self.pub_diag = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC,
+                                              DIAGNOSTICS_QOS)
+        self.pub_info = self.create_publisher(String, RUN_INFO_TOPIC, LATCHED_QOS)
+        self.create_subscription(CatenaryState, SUPPORT_TOPIC, self._on_support, STREAM_QOS)
+        self.create_subscription(ActuatorCommand, COMMAND_TOPIC, self._on_command,
+                                 STREAM_QOS)
+        self.executor_ = EventsExecutor()
+        self.executor_.add_node(self)
+        self.get_logger().info(
+            f'{self.mode} run: dt = {self.dt:g} s, {self.steps} steps, parameter set '
+            f'{self.params.digest()}')
+
+    # ------------------------------------------------------------------ parameters
+    def _on_set_parameters(self, parameters):
+        for parameter in parameters:
+            if parameter.name == 'timeout_policy' and \
+                    parameter.value not in hil_core.TIMEOUT_POLICIES:
+                return SetParametersResult(successful=False, reason=(
+                    f'timeout_policy must be one of {", ".join(hil_core.TIMEOUT_POLICIES)}'))
+        for parameter in parameters:
+            if parameter.name in RUNTIME_PARAMETERS:
+                setattr(self, parameter.name, parameter.value)
+        return SetParametersResult(successful=True)
+
+    # ------------------------------------------------------------------ inputs
+    def _on_support(self, msg: CatenaryState):
+        stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        if msg.step_dt > 0 and abs(msg.step_dt - self.dt) <= 1e-9 * self.dt:
+            s3 = np.array([msg.s, msg.s_half, msg.s_end])
+            sd3 = np.array([msg.s_dot, msg.s_dot_half, msg.s_dot_end])
+        else:
+            s3, sd3 = taylor_stages(msg.s, msg.s_dot, msg.s_ddot, self.dt)
+        if np.all(np.isfinite(s3)) and np.all(np.isfinite(sd3)):
+            self.support.put(step_of_stamp(stamp, self.dt), (s3, sd3))
+
+    def _on_command(self, msg: ActuatorCommand):
+        stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        value, reason = self.gate.filter(msg.force)
+        if value is None:
+            self.get_logger().warn(reason, throttle_duration_sec=1.0)
+            return
+        self.commanded = True
+        self.commands.put(step_of_stamp(stamp, self.dt), value)
+
+    def _spin_until(self, predicate, timeout):
+        deadline = time.monotonic() + timeout
+        while not predicate():
+            remaining = deadline - time.monotonic()
+            if remaining <= 0:
+                return False
+            self.executor_.spin_once(timeout_sec=min(remaining, 0.05))
+        return True
+
+    def _support_for(self, k, last):
+        """(s3, sd3) for step k, applying the mode's rules; ``last`` the previous one."""
+        if self.mode == 'lockstep':
+            gone = self.stats.support_missed > 0 and self.count_publishers(SUPPORT_TOPIC) == 0
+            timeout = 0.0 if gone else self.support_timeout
+            if self._spin_until(lambda: self.support.has(k), timeout):
+                return self.support.take(k)
+        else:
+            found = self.support.latest_at_or_before(k)
+            if found is not None and found[0] == k:
+                return self.support.take(k)
+        self.stats.support_missed += 1
+        return self._apply_policy('support', k, last)
+
+    def _command_for(self, k, last):
+        if self.mode == 'lockstep':
+            if not self.commanded and k % 50 == 0:
+                self.commanded = self.count_publishers(COMMAND_TOPIC) > 0
+            if not self.commanded:
+                return 0.0
+            gone = self.stats.commands_missed > 0 and self.count_publishers(COMMAND_TOPIC) == 0
+            timeout = 0.0 if gone else self.command_timeout
+            if self._spin_until(lambda: self.commands.has(k), timeout):
+                self.stats.commands_used += 1
+                return self.commands.take(k)
+        else:
+            found = self.commands.latest_at_or_before(k)
+            if found is not None:
+                self.stats.commands_used += 1
+                return found[1]
+            if not self.commanded:
+                return 0.0
+        self.stats.commands_missed += 1
+        return self._apply_policy('command', k, last)
+
+    def _apply_policy(self, what, k, last):
+        policy = self.timeout_policy if self.mode == 'lockstep' else hil_core.POLICY_HOLD
+        self.get_logger().warn(f'step {k}: no {what} for t = {k * self.dt:.6f} s; '
+                               f'policy {policy}', throttle_duration_sec=1.0)
+        if self.status_level == DiagnosticStatus.OK:
+            self.status_level = DiagnosticStatus.WARN
+            self.status_message = f'{what} missing (policy {policy})'
+        if policy == hil_core.POLICY_STOP:
+            raise RunStopped(f'no {what} for step {k} (t = {k * self.dt:.6f} s) within the '
+                             f'timeout; timeout_policy = stop')
+        if what == 'command':
+            return last if policy == hil_core.POLICY_HOLD else 0.0
+        if policy == hil_core.POLICY_HOLD and last is not None:
+            s3, sd3 = last
+            return np.full(3, s3[-1]), np.full(3, sd3[-1])
+        return np.zeros(3), np.zeros(3)
+
+    # ------------------------------------------------------------------ outputs
+    def _publish_clock(self, k):
+        sec, nanosec = stamp_of_step(k, self.dt)
+        msg = Clock()
+        msg.clock.sec, msg.clock.nanosec = sec, nanosec
+        self.pub_clock.publish(msg)
+
+    def _publish_force(self, k, force):
+        msg = ContactForce()
+        msg.header.stamp.sec, msg.header.stamp.nanosec = stamp_of_step(k, self.dt)
+        msg.step = k
+        msg.force = force
+        self.pub_force.publish(msg)
+
+    def _publish_state(self, k, z, force, s, s_dot, u, violation):
+        msg = PantographState()
+        msg.header.stamp.sec, msg.header.stamp.nanosec = stamp_of_step(k, self.dt)
+        msg.step = k
+        (msg.theta1, msg.theta2, msg.theta3, msg.x, msg.theta1_dot, msg.theta2_dot,
+         msg.theta3_dot, msg.x_dot) = (float(v) for v in z)
+        msg.contact_force = force
+        msg.s, msg.s_dot, msg.u = float(s), float(s_dot), float(u)
+        msg.constraint_pos, msg.constraint_vel = violation
+        self.pub_state.publish(msg)
+
+    def publish_diagnostics(self, k):
+        rate, rtf = self.stats.rates()
+        st = self.stats
+        values = {
+            'mode': self.mode, 'step': k, 'sim_time_s': f'{k * self.dt:.6f}',
+            'steps_total': self.steps, 'step_rate_hz': f'{rate:.1f}',
+            'real_time_factor': f'{rtf:.3f}', 'deadline_misses': st.deadline_misses,
+            'max_lateness_ms': f'{st.max_lateness * 1e3:.3f}',
+            'max_constraint_pos_m': f'{st.max_constraint_pos:.3e}',
+            'max_constraint_vel_mps': f'{st.max_constraint_vel:.3e}',
+            'commands_received': self.commands.received, 'commands_used': st.commands_used,
+            'commands_missed': st.commands_missed,
+            'commands_stale': self.commands.stale,
+            'commands_rejected_nonfinite': self.gate.rejected_nonfinite,
+            'commands_rejected_limit': self.gate.rejected_limit,
+            'commands_saturated': self.gate.saturated,
+            'support_received': self.support.received, 'support_missed': st.support_missed,
+            'timeout_policy': self.timeout_policy,
+        }
+        status = DiagnosticStatus(level=self.status_level, name='panto_sim: simulator',
+                                  message=self.status_message, hardware_id='pantograph_model')
+        status.values = [KeyValue(key=key, value=str(value)) for key, value in values.items()]
+        msg = DiagnosticArray(status=[status])
+        msg.header.stamp.sec, msg.header.stamp.nanosec = stamp_of_step(k, self.dt)
+        self.pub_diag.publish(msg)
+
+    def _publish_run_info(self):
+        info = {'parameters': self.params.to_dict(), 'params_digest': self.params.digest(),
+                'mode': self.mode, 'dt': self.dt, 'duration': self.params.duration,
+                'steps': self.steps, 'timeout_policy': self.timeout_policy,
+                'u_max': self.u_max, 'command_limit_policy': self.command_limit_policy}
+        self.pub_info.publish(String(data=json.dumps(info, sort_keys=True)))
+
+    # ------------------------------------------------------------------ the run
+    def wait_for_peers(self):
+        """Wait (startup_timeout) for the catenary, an expected controller, subscribers."""
+        needs = [('a support publisher on ' + SUPPORT_TOPIC + ' (panto_sim catenary)',
+                  lambda: self.count_publishers(SUPPORT_TOPIC) > 0)]
+        if self.expect_command:
+            needs.append(('a command publisher on ' + COMMAND_TOPIC + ' (controller)',
+                          lambda: self.count_publishers(COMMAND_TOPIC) > 0))
+        if self.wait_for_subscribers:
+            needs.append((f'{self.wait_for_subscribers} subscriber(s) of {STATE_TOPIC}',
+                          lambda: self.count_subscribers(STATE_TOPIC)
+                          >= self.wait_for_subscribers))
+        for what, check in needs:
+            if not self._spin_until(check, self.startup_timeout):
+                if self.mode == 'lockstep' or 'subscriber' in what:
+                    raise RunStopped(f'no {what} after {self.startup_timeout:g} s')
+                self.get_logger().warn(f'no {what}; running without it')
+        end = time.monotonic() + DISCOVERY_SETTLE
+        while time.monotonic() < end:
+            self.executor_.spin_once(timeout_sec=0.05)
+
+    def _pace(self, deadline):
+        """Realtime: process input callbacks until the wall-clock deadline."""
+        while True:
+            remaining = deadline - time.perf_counter()
+            if remaining <= 0:
+                return
+            if remaining > SPIN_MARGIN:
+                self.executor_.spin_once(timeout_sec=remaining - SPIN_MARGIN)
+            else:
+                self.executor_.spin_once(timeout_sec=0.0)
+
+    def run(self) -> int:
+        """Execute the whole run; returns the exit code."""
+        self.wait_for_peers()
+        self._publish_run_info()
+        integ = self.integrator
+        z = integ.z0.copy()
+        u = 0.0
+        support = None
+        realtime = self.mode == 'realtime'
+        self.stats = RunStats(dt=self.dt)
+        wall0 = time.perf_counter()
+        next_diag = time.monotonic() + DIAGNOSTICS_PERIOD
+        k = 0
+        try:
+            for k in range(self.steps + 1):
+                deadline = wall0 + k * self.dt / self.real_time_factor
+                if realtime:
+                    self._pace(deadline)
+                self._publish_clock(k)
+                if k < self.steps:
+                    support = self._support_for(k, support)
+                    s3, sd3 = support
+                    s_k, sd_k = s3[0], sd3[0]
+                else:                               # final node: end values of last step
+                    s_k, sd_k = support[0][2], support[1][2]
+                force = integ.contact_force(z, s_k, sd_k)
+                violation = integ.constraint_violation(z)
+                self._publish_force(k, force)
+                if k < self.steps:
+                    u = self._command_for(k, u)
+                self._publish_state(k, z, force, s_k, sd_k, u, violation)
+                if realtime:
+                    self.stats.record_lateness(time.perf_counter() - deadline,
+                                               self.deadline_tolerance)
+                self.stats.record_step(*violation)
+                if time.monotonic() >= next_diag:
+                    next_diag += DIAGNOSTICS_PERIOD
+                    self.publish_diagnostics(k)
+                if k < self.steps:
+                    z = integ.step(z, u, s3, sd3, k)
+        except (SimulationError, RunStopped) as exc:
+            self.status_level, self.status_message = DiagnosticStatus.ERROR, str(exc)
+            self.get_logger().error(f'run stopped at step {k} (t = {k * self.dt:.6f} s): '
+                                    f'{exc}')
+            self.publish_diagnostics(k)
+            self._flush()
+            return 1
+        elapsed = time.perf_counter() - wall0
+        self.publish_diagnostics(self.steps)
+        st = self.stats
+        self.get_logger().info(
+            f'run complete: {self.steps} steps in {elapsed:.3f} s wall (real-time factor '
+            f'{self.steps * self.dt / elapsed:.2f}); deadline misses {st.deadline_misses}, '
+            f'commands used {st.commands_used} missed {st.commands_missed}, support missed '
+            f'{st.support_missed}; max constraint violation {st.max_constraint_pos:.1e} m')
+        self._flush()
+        return 0
+
+    def _flush(self):
+        """Give subscribers a moment to take the last messages before the node exits."""
+        end = time.monotonic() + 0.3
+        while time.monotonic() < end:
+            self.executor_.spin_once(timeout_sec=0.05)
+
+
+def main(args=None):
+    run_node(SimulatorNode, 'simulator', run=SimulatorNode.run,
+             startup_errors=(ValueError, RunStopped), args=args)
+
+
+if __name__ == '__main__':
+    main()

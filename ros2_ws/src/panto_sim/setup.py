@@ -1,0 +1,41 @@
+"""ament_python package panto_sim (built by colcon; see the repository README)."""
+
+from glob import glob
+import os
+
+from setuptools import find_packages, setup
+
+package_name = 'panto_sim'
+
+
+def share(subdir, *patterns):
+    """Data files of ``subdir`` matching ``patterns``, installed under share/<package>."""
+    files = sorted(f for p in patterns for f in glob(os.path.join(subdir, p)))
+    return (os.path.join('share', package_name, subdir), files)
+
+
+setup(
+    name=package_name,
+    version='0.1.0',
+    packages=find_packages(exclude=['test', 'tests']),
+    data_files=[
+        ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
+        ('share/' + package_name, ['package.xml']),
+        share('config', '*.yaml', '*.csv'),
+        share('launch', '*.py'),
+    ],
+    install_requires=['setuptools'],
+    zip_safe=False,
+    maintainer='panto maintainers',
+    maintainer_email='panto@example.com',
+    description='Pantograph/catenary simulation nodes and the panto command line.',
+    license='Apache-2.0',
+    entry_points={
+        'console_scripts': [
+            'simulator = panto_sim.simulator_node:main',
+            'catenary = panto_sim.catenary_node:main',
+            'recorder = panto_sim.recorder_node:main',
+            'replay = panto_sim.replay_node:main',
+        ],
+    },
+)
