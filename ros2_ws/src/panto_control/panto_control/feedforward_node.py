@@ -21,7 +21,7 @@ from panto_sim.feedforward_file import read_feedforward
 from panto_sim.hil_core import stamp_of_step, step_of_stamp
 from panto_sim.node_main import run_node
 from panto_sim.params import PantographParameters
-from panto_sim.qos import CLOCK_QOS, CLOCK_TOPIC, COMMAND_TOPIC, STREAM_QOS
+from panto_sim.qos import CLOCK_TICK_QOS, CLOCK_TOPIC, COMMAND_TOPIC, STREAM_QOS
 from panto_sim.ros_params import check_unknown, declare, declare_model_parameters
 
 
@@ -44,7 +44,7 @@ class FeedforwardNode(Node):
         grid = PantographParameters().replace(**values)
         path = declare(self, 'feedforward_file', '', 'offline feedforward t,u CSV '
                        '(default: the shipped feedforward_reference.csv)', read_only=True)
-        self.lookahead = declare(self, 'lookahead', 1, 'steps published ahead of the '
+        self.lookahead = declare(self, 'lookahead', 10, 'steps published ahead of the '
                                  'simulation clock [-]', read_only=True, int_range=(0, 1000))
         check_unknown(self, ('feedforward_file', 'lookahead'))
         self.path = path or reference_feedforward_file()
@@ -55,7 +55,7 @@ class FeedforwardNode(Node):
         self.next_step = 0
         self.published = 0
         self.pub = self.create_publisher(ActuatorCommand, COMMAND_TOPIC, STREAM_QOS)
-        self.create_subscription(Clock, CLOCK_TOPIC, self._on_clock, CLOCK_QOS)
+        self.create_subscription(Clock, CLOCK_TOPIC, self._on_clock, CLOCK_TICK_QOS)
         self.get_logger().info(f'feedforward {self.path}: {self.feedforward.steps} steps of '
                                f'{self.feedforward.dt:g} s')
 

@@ -18,7 +18,7 @@ from .hil_core import stamp_of_step, step_of_stamp
 from .model import support_motion
 from .node_main import run_node
 from .params import PantographParameters
-from .qos import CLOCK_QOS, CLOCK_TOPIC, STREAM_QOS, SUPPORT_TOPIC
+from .qos import CLOCK_TICK_QOS, CLOCK_TOPIC, STREAM_QOS, SUPPORT_TOPIC
 from .ros_params import check_unknown, declare, declare_model_parameters
 
 SUPPORT_PARAMETERS = ('S1', 'S2', 'f1', 'f2', 'dt', 'duration')
@@ -31,7 +31,7 @@ class CatenaryNode(Node):
         super().__init__('catenary')
         values = declare_model_parameters(self, SUPPORT_PARAMETERS)
         self.params = PantographParameters().replace(**values)
-        self.lookahead = declare(self, 'lookahead', 1, 'steps published ahead of the '
+        self.lookahead = declare(self, 'lookahead', 10, 'steps published ahead of the '
                                  'simulation clock [-]', read_only=True, int_range=(0, 1000))
         check_unknown(self, ('lookahead',))
         self.dt = self.params.dt
@@ -39,7 +39,7 @@ class CatenaryNode(Node):
         self.next_step = 0
         self.published = 0
         self.pub = self.create_publisher(CatenaryState, SUPPORT_TOPIC, STREAM_QOS)
-        self.create_subscription(Clock, CLOCK_TOPIC, self._on_clock, CLOCK_QOS)
+        self.create_subscription(Clock, CLOCK_TOPIC, self._on_clock, CLOCK_TICK_QOS)
         self.get_logger().info(
             f'support s(t) = {self.params.S1:g} sin(2 pi {self.params.f1:g} t) + '
             f'{self.params.S2:g} sin(2 pi {self.params.f2:g} t) m, dt = {self.dt:g} s')

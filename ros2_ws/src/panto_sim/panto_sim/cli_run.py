@@ -24,6 +24,9 @@ def register(subparsers):
     parser.add_argument('--name', default=None, help='recording name (without .mcap)')
     parser.add_argument('--rtf', type=float, default=1.0,
                         help='realtime mode: real-time factor (default 1.0)')
+    parser.add_argument('--rt-priority', type=int, default=0, metavar='N',
+                        help='realtime mode: SCHED_FIFO priority 1-99 of the simulator '
+                             '(needs root/CAP_SYS_NICE; default 0 = normal scheduling)')
     parser.add_argument('--timeout-policy', choices=('hold', 'zero', 'stop'), default='hold',
                         help='lockstep: what a missing input does (default hold)')
     parser.add_argument('--command-timeout', type=float, default=2.0, metavar='S',
@@ -46,7 +49,8 @@ def config_from_args(args):
     return RunConfig(mode=args.mode, controller=args.controller, params_file=args.params,
                      dt=args.dt, duration=args.duration, feedforward_file=args.feedforward,
                      record_dir=args.record, record_name=args.name,
-                     real_time_factor=args.rtf, timeout_policy=args.timeout_policy,
+                     real_time_factor=args.rtf, realtime_priority=args.rt_priority,
+                     timeout_policy=args.timeout_policy,
                      command_timeout=args.command_timeout, startup_timeout=startup,
                      domain_id=args.domain_id, network=args.network)
 

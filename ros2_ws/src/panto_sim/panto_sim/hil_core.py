@@ -134,6 +134,7 @@ class RunStats:
     steps_done: int = 0
     deadline_misses: int = 0
     max_lateness: float = 0.0
+    last_lateness: float = 0.0
     commands_used: int = 0
     commands_missed: int = 0
     support_missed: int = 0
@@ -150,6 +151,7 @@ class RunStats:
 
     def record_lateness(self, lateness: float, tolerance: float) -> None:
         self.max_lateness = max(self.max_lateness, lateness)
+        self.last_lateness = lateness
         if lateness > tolerance:
             self.deadline_misses += 1
 

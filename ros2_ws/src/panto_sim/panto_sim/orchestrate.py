@@ -16,6 +16,8 @@ import time
 from dataclasses import dataclass, field
 
 CONTROLLERS = ('none', 'feedforward', 'pid', 'external')
+#: Steps the catenary and the feedforward publish ahead of the clock in realtime runs.
+REALTIME_LOOKAHEAD = 50
 #: Grace periods of the shutdown sequence SIGINT -> SIGTERM -> SIGKILL [s].
 SHUTDOWN_GRACE = (5.0, 3.0)
 
@@ -74,6 +76,7 @@ class RunConfig:
     record_dir: str | None = None
     record_name: str | None = None
     real_time_factor: float = 1.0
+    realtime_priority: int = 0
     timeout_policy: str = 'hold'
     command_timeout: float = 2.0
     startup_timeout: float = 30.0
@@ -134,7 +137,9 @@ def build_commands(cfg: RunConfig, log_dir: str) -> list:
     from .params import default_parameter_file
     params_file = os.path.abspath(cfg.params_file or default_parameter_file())
     common = _common_args(cfg, params_file)
-    sim_time = ['-p', 'use_sim_time:=true']
+    # realtime: peers publish inputs 50 steps ahead so their scheduling jitter is absorbed
+    sim_time = ['-p', 'use_sim_time:=true', '-p',
+                f'lookahead:={REALTIME_LOOKAHEAD if cfg.mode == "realtime" else 10}']
     nodes = []
     recording = None
     if cfg.record_dir:
@@ -152,7 +157,8 @@ def build_commands(cfg: RunConfig, log_dir: str) -> list:
             '-p', f'feedforward_file:={feedforward_path(cfg)}']
         nodes.append(NodeProcess('feedforward', cmd, os.path.join(log_dir, 'controller.log')))
     elif cfg.controller == 'pid':
-        cmd = [executable('panto_control', 'contact_force_pid')] + common + sim_time
+        cmd = [executable('panto_control', 'contact_force_pid')] + common + [
+            '-p', 'use_sim_time:=true']
         for key, value in cfg.pid_gains.items():
             cmd += ['-p', f'{key}:={ros_float(value)}']
         nodes.append(NodeProcess('contact_force_pid', cmd,
@@ -160,6 +166,7 @@ def build_commands(cfg: RunConfig, log_dir: str) -> list:
     sim = [executable('panto_sim', 'simulator')] + common + [
         '-p', f'mode:={cfg.mode}',
         '-p', f'real_time_factor:={ros_float(cfg.real_time_factor)}',
+        '-p', f'realtime_priority:={cfg.realtime_priority}',
         '-p', f'timeout_policy:={cfg.timeout_policy}',
         '-p', f'command_timeout:={ros_float(cfg.command_timeout)}',
         '-p', f'startup_timeout:={ros_float(cfg.startup_timeout)}',

@@ -7,6 +7,7 @@
 | /pantograph/command  | reliable    | keep last 1000  | volatile        | every u reaches plant  |
 | /catenary/support    | reliable    | keep last 1000  | volatile        | every step has a sample|
 | /clock               | reliable    | keep last 100   | volatile        | drives sim-time peers  |
+|  (peers' tick input) | reliable    | keep last 1     | volatile        | only the newest tick   |
 | /diagnostics         | reliable    | keep last 10    | volatile        | 1 Hz status            |
 | /pantograph/run_info | reliable    | keep last 1     | transient local | late joiners get it    |
 
@@ -32,6 +33,11 @@ STREAM_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=STREAM_DEPTH,
 CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
                        reliability=ReliabilityPolicy.RELIABLE,
                        durability=DurabilityPolicy.VOLATILE)
+#: The catenary and the feedforward act on the newest tick only: they publish every step up
+#: to tick + lookahead, so skipping older ticks loses nothing and saves a callback a step.
+CLOCK_TICK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                            reliability=ReliabilityPolicy.RELIABLE,
+                            durability=DurabilityPolicy.VOLATILE)
 DIAGNOSTICS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                              reliability=ReliabilityPolicy.RELIABLE,
                              durability=DurabilityPolicy.VOLATILE)

@@ -19,7 +19,9 @@ the steps to the wall clock and uses the newest inputs (zero-order hold). See RE
 
 from __future__ import annotations
 
+import gc
 import json
+import os
 import time
 
 import numpy as np
@@ -49,7 +51,7 @@ DIAGNOSTICS_PERIOD = 1.0
 NODE_PARAMETERS = ('mode', 'real_time_factor', 'command_timeout', 'support_timeout',
                    'timeout_policy', 'expect_command', 'startup_timeout',
                    'wait_for_subscribers', 'u_max', 'command_limit_policy',
-                   'deadline_tolerance')
+                   'deadline_tolerance', 'realtime_priority')
 #: Node settings that may change while running (all others are read-only).
 RUNTIME_PARAMETERS = ('real_time_factor', 'command_timeout', 'support_timeout',
                       'timeout_policy', 'deadline_tolerance')
@@ -109,6 +111,10 @@ class SimulatorNode(Node):
         self.deadline_tolerance = declare(
             self, 'deadline_tolerance', 0.001, 'realtime: a step published later than this '
             'after its deadline is a deadline miss [s]', float_range=(0.0, 10.0))
+        self.realtime_priority = declare(
+            self, 'realtime_priority', 0, 'realtime mode: SCHED_FIFO priority of this process '
+            '(1-99; needs CAP_SYS_NICE; 0 = normal scheduling) [-]', read_only=True,
+            int_range=(0, 99))
         check_unknown(self, NODE_PARAMETERS)
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
@@ -122,8 +128,11 @@ class SimulatorNode(Node):
         self.commanded = self.expect_command
         self.status_message = 'running'
         self.status_level = DiagnosticStatus.OK
+        self._last_warning = -1.0
 
-        # -- publishers and subscriptions ---------------------------------------------
+        # -- publishers and subscriptions (messages reused: publish serializes a copy) --
+        self._clock_msg, self._force_msg = Clock(), ContactForce()
+        self._state_msg = PantographState()
         self.pub_clock = self.create_publisher(Clock, CLOCK_TOPIC, CLOCK_QOS)
         self.pub_state = self.create_publisher(PantographState, STATE_TOPIC, STREAM_QOS)
         self.pub_force = self.create_publisher(ContactForce, CONTACT_FORCE_TOPIC, STREAM_QOS)
@@ -152,6 +161,13 @@ class SimulatorNode(Node):
         return SetParametersResult(successful=True)
 
     # ------------------------------------------------------------------ inputs
+    def _warn(self, text):
+        """A warning at most once per second (rclpy's throttling inspects the stack: slow)."""
+        now = time.monotonic()
+        if now - self._last_warning >= 1.0:
+            self._last_warning = now
+            self.get_logger().warn(text)
+
     def _on_support(self, msg: CatenaryState):
         stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
         if msg.step_dt > 0 and abs(msg.step_dt - self.dt) <= 1e-9 * self.dt:
@@ -166,7 +182,7 @@ class SimulatorNode(Node):
         stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
         value, reason = self.gate.filter(msg.force)
         if value is None:
-            self.get_logger().warn(reason, throttle_duration_sec=1.0)
+            self._warn(reason)
             return
         self.commanded = True
         self.commands.put(step_of_stamp(stamp, self.dt), value)
@@ -217,8 +233,7 @@ class SimulatorNode(Node):
 
     def _apply_policy(self, what, k, last):
         policy = self.timeout_policy if self.mode == 'lockstep' else hil_core.POLICY_HOLD
-        self.get_logger().warn(f'step {k}: no {what} for t = {k * self.dt:.6f} s; '
-                               f'policy {policy}', throttle_duration_sec=1.0)
+        self._warn(f'step {k}: no {what} for t = {k * self.dt:.6f} s; policy {policy}')
         if self.status_level == DiagnosticStatus.OK:
             self.status_level = DiagnosticStatus.WARN
             self.status_message = f'{what} missing (policy {policy})'
@@ -234,24 +249,23 @@ class SimulatorNode(Node):
 
     # ------------------------------------------------------------------ outputs
     def _publish_clock(self, k):
-        sec, nanosec = stamp_of_step(k, self.dt)
-        msg = Clock()
-        msg.clock.sec, msg.clock.nanosec = sec, nanosec
+        msg = self._clock_msg
+        msg.clock.sec, msg.clock.nanosec = stamp_of_step(k, self.dt)
         self.pub_clock.publish(msg)
 
     def _publish_force(self, k, force):
-        msg = ContactForce()
+        msg = self._force_msg
         msg.header.stamp.sec, msg.header.stamp.nanosec = stamp_of_step(k, self.dt)
         msg.step = k
         msg.force = force
         self.pub_force.publish(msg)
 
     def _publish_state(self, k, z, force, s, s_dot, u, violation):
-        msg = PantographState()
+        msg = self._state_msg
         msg.header.stamp.sec, msg.header.stamp.nanosec = stamp_of_step(k, self.dt)
         msg.step = k
         (msg.theta1, msg.theta2, msg.theta3, msg.x, msg.theta1_dot, msg.theta2_dot,
-         msg.theta3_dot, msg.x_dot) = (float(v) for v in z)
+         msg.theta3_dot, msg.x_dot) = z.tolist()
         msg.contact_force = force
         msg.s, msg.s_dot, msg.u = float(s), float(s_dot), float(u)
         msg.constraint_pos, msg.constraint_vel = violation
@@ -265,6 +279,7 @@ class SimulatorNode(Node):
             'steps_total': self.steps, 'step_rate_hz': f'{rate:.1f}',
             'real_time_factor': f'{rtf:.3f}', 'deadline_misses': st.deadline_misses,
             'max_lateness_ms': f'{st.max_lateness * 1e3:.3f}',
+            'last_lateness_ms': f'{st.last_lateness * 1e3:.3f}',
             'max_constraint_pos_m': f'{st.max_constraint_pos:.3e}',
             'max_constraint_vel_mps': f'{st.max_constraint_vel:.3e}',
             'commands_received': self.commands.received, 'commands_used': st.commands_used,
@@ -311,6 +326,20 @@ class SimulatorNode(Node):
         while time.monotonic() < end:
             self.executor_.spin_once(timeout_sec=0.05)
 
+    def _set_realtime_priority(self):
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(self.realtime_priority))
+            self.get_logger().info(f'SCHED_FIFO priority {self.realtime_priority}')
+        except (OSError, AttributeError) as exc:
+            self.get_logger().warn(f'cannot set SCHED_FIFO priority: {exc}; normal scheduling')
+
+    def _prime(self):
+        """Realtime: publish t_0 and wait for the first inputs before the clock starts."""
+        self._publish_clock(0)
+        self._spin_until(lambda: self.support.has(0) and (
+            not self.expect_command or self.commands.has(0)), self.startup_timeout)
+        return True
+
     def _pace(self, deadline):
         """Realtime: process input callbacks until the wall-clock deadline."""
         while True:
@@ -326,12 +355,19 @@ class SimulatorNode(Node):
         """Execute the whole run; returns the exit code."""
         self.wait_for_peers()
         self._publish_run_info()
+        if self.mode == 'realtime' and self.realtime_priority > 0:
+            self._set_realtime_priority()
+        primed = self.mode == 'realtime' and self._prime()
         integ = self.integrator
         z = integ.z0.copy()
         u = 0.0
         support = None
         realtime = self.mode == 'realtime'
         self.stats = RunStats(dt=self.dt)
+        if realtime:                 # no collector pauses inside the paced loop (see _diagnose)
+            gc.collect()
+            gc.freeze()
+            gc.disable()
         wall0 = time.perf_counter()
         next_diag = time.monotonic() + DIAGNOSTICS_PERIOD
         k = 0
@@ -340,7 +376,8 @@ class SimulatorNode(Node):
                 deadline = wall0 + k * self.dt / self.real_time_factor
                 if realtime:
                     self._pace(deadline)
-                self._publish_clock(k)
+                if not (primed and k == 0):
+                    self._publish_clock(k)
                 if k < self.steps:
                     support = self._support_for(k, support)
                     s3, sd3 = support
@@ -360,9 +397,12 @@ class SimulatorNode(Node):
                 if time.monotonic() >= next_diag:
                     next_diag += DIAGNOSTICS_PERIOD
                     self.publish_diagnostics(k)
+                    if realtime:
+                        gc.collect(0)        # young objects only: well below a millisecond
                 if k < self.steps:
                     z = integ.step(z, u, s3, sd3, k)
         except (SimulationError, RunStopped) as exc:
+            gc.enable()
             self.status_level, self.status_message = DiagnosticStatus.ERROR, str(exc)
             self.get_logger().error(f'run stopped at step {k} (t = {k * self.dt:.6f} s): '
                                     f'{exc}')
@@ -370,11 +410,14 @@ class SimulatorNode(Node):
             self._flush()
             return 1
         elapsed = time.perf_counter() - wall0
+        gc.enable()
         self.publish_diagnostics(self.steps)
         st = self.stats
         self.get_logger().info(
             f'run complete: {self.steps} steps in {elapsed:.3f} s wall (real-time factor '
-            f'{self.steps * self.dt / elapsed:.2f}); deadline misses {st.deadline_misses}, '
+            f'{self.steps * self.dt / elapsed:.3f}); deadline misses {st.deadline_misses} '
+            f'(max lateness {st.max_lateness * 1e3:.3f} ms, final {st.last_lateness * 1e3:.3f} '
+            f'ms), '
             f'commands used {st.commands_used} missed {st.commands_missed}, support missed '
             f'{st.support_missed}; max constraint violation {st.max_constraint_pos:.1e} m')
         self._flush()
