@@ -6,11 +6,18 @@ import time
 
 import rclpy
 from rclpy.context import Context
-from rclpy.executors import SingleThreadedExecutor
+from rclpy.experimental import EventsExecutor
+
+from diagnostic_msgs.msg import DiagnosticArray
+from panto_msgs.msg import ContactForce, PantographState
 
 from panto_sim.orchestrate import executable, ros_float
 from panto_sim.params import default_parameter_file
 from panto_sim.qos import STREAM_QOS
+
+
+TOPICS = {'/contact_force': ContactForce, '/pantograph/state': PantographState,
+          '/diagnostics': DiagnosticArray}
 
 
 def node_cmd(package, name, params_file=None, **parameters):
@@ -49,7 +56,7 @@ class Listener:
                 if topic in on_message:
                     on_message[topic](self, msg)
             self.node.create_subscription(msg_type, topic, callback, STREAM_QOS)
-        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor = EventsExecutor(context=self.context)
         self.executor.add_node(self.node)
         self._stop = False
         self.thread = threading.Thread(target=self._spin, daemon=True)
@@ -73,6 +80,46 @@ class Listener:
         self.executor.shutdown()
         self.node.destroy_node()
         rclpy.shutdown(context=self.context)
+
+
+def start_run(spawn, tmp_path, dt, duration, controller=None, feedforward=None, record=None,
+              peer_params=None, **sim):
+    """Start (recorder,) catenary, optional feedforward, simulator; logs in tmp_path.
+
+    Returns (simulator process, {name: process}, {name: log file}).
+    """
+    grid = {'dt': float(dt), 'duration': float(duration)}
+    logs = {}
+
+    def launch(name, cmd):
+        logs[name] = open(os.path.join(tmp_path, f'{name}.log'), 'w+', encoding='utf-8')
+        return spawn(cmd, stdout=logs[name], stderr=logs[name])
+
+    peers = dict(grid, use_sim_time=True, **(peer_params or {}))
+    procs = {}
+    if record:
+        procs['recorder'] = launch('recorder', [executable('panto_sim', 'recorder'),
+                                                '--ros-args', '-p', f'output:={record}'])
+    procs['catenary'] = launch('catenary', node_cmd('panto_sim', 'catenary', **peers))
+    if controller == 'feedforward':
+        procs['feedforward'] = launch('feedforward', node_cmd(
+            'panto_control', 'feedforward', feedforward_file=feedforward, **peers))
+    sim_params = dict(grid, wait_for_subscribers=1, expect_command=controller is not None)
+    sim_params.update(sim)
+    simulator = launch('simulator', node_cmd('panto_sim', 'simulator', **sim_params))
+    return simulator, procs, logs
+
+
+def forces_by_step(listener):
+    return {m.step: m.force for m in listener.messages['/contact_force']}
+
+
+def finish(simulator, logs, timeout=120):
+    code = wait_all([simulator], timeout)[0]
+    logs['simulator'].seek(0)
+    text = logs['simulator'].read()
+    assert code == 0, text
+    return text
 
 
 def wait_all(procs, timeout):

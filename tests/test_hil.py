@@ -7,48 +7,12 @@ import os
 
 import numpy as np
 import pytest
-from diagnostic_msgs.msg import DiagnosticArray
-from panto_msgs.msg import ActuatorCommand, ContactForce, PantographState
+from panto_msgs.msg import ActuatorCommand
 
-from hil_helpers import Listener, node_cmd, wait_all
+from hil_helpers import TOPICS, Listener, finish, forces_by_step, node_cmd, start_run
 from panto_sim.feedforward_file import Feedforward
 from panto_sim.integrator import Integrator, simulate, support_stages
 from panto_sim.params import default_parameter_file, load_parameters
-
-TOPICS = {'/contact_force': ContactForce, '/pantograph/state': PantographState,
-          '/diagnostics': DiagnosticArray}
-
-
-def start_run(spawn, tmp_path, dt, duration, controller=None, feedforward=None, **sim):
-    """Start catenary, optional feedforward and the simulator (log files in tmp_path)."""
-    grid = {'dt': float(dt), 'duration': float(duration)}
-    logs = {}
-
-    def launch(name, cmd):
-        logs[name] = open(os.path.join(tmp_path, f'{name}.log'), 'w+', encoding='utf-8')
-        return spawn(cmd, stdout=logs[name], stderr=logs[name])
-
-    procs = [launch('catenary', node_cmd('panto_sim', 'catenary', use_sim_time=True, **grid))]
-    if controller == 'feedforward':
-        procs.append(launch('feedforward', node_cmd(
-            'panto_control', 'feedforward', use_sim_time=True, feedforward_file=feedforward,
-            **grid)))
-    sim_params = dict(grid, wait_for_subscribers=1, expect_command=controller is not None)
-    sim_params.update(sim)
-    simulator = launch('simulator', node_cmd('panto_sim', 'simulator', **sim_params))
-    return simulator, procs, logs
-
-
-def forces_by_step(listener):
-    return {m.step: m.force for m in listener.messages['/contact_force']}
-
-
-def finish(simulator, logs, timeout=120):
-    code = wait_all([simulator], timeout)[0]
-    logs['simulator'].seek(0)
-    text = logs['simulator'].read()
-    assert code == 0, text
-    return text
 
 
 def test_lockstep_uncontrolled_reproduces_offline_run(spawn, tmp_path):

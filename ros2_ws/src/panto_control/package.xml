@@ -12,12 +12,16 @@
 
   <exec_depend>rclpy</exec_depend>
   <exec_depend>panto_msgs</exec_depend>
+  <exec_depend>panto_sim</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
+  <exec_depend>python3-matplotlib</exec_depend>
+  <exec_depend>python3-tqdm</exec_depend>
+  <!-- numba is not a rosdep key: install it with pip (requirements/lock.txt) -->
 
   <test_depend>python3-pytest</test_depend>
 

@@ -22,7 +22,7 @@ from panto_sim.params import PantographParameters
 from panto_sim.qos import COMMAND_TOPIC, CONTACT_FORCE_TOPIC, STREAM_QOS
 from panto_sim.ros_params import check_unknown, declare, declare_model_parameters
 
-from .pid import ContactForcePid
+from .pid import MAX_STABLE_DT, ContactForcePid
 
 PID_PARAMETERS = ('kp', 'ki', 'kd', 'setpoint', 'u_max')
 
@@ -44,6 +44,9 @@ class ContactForcePidNode(Node):
                           float_range=(0.0, 1e9)),
             dt=grid.dt)
         check_unknown(self, PID_PARAMETERS)
+        if grid.dt > MAX_STABLE_DT:
+            self.get_logger().warn(f'dt = {grid.dt:g} s: the PID acts one step late; its '
+                                   f'gains are meant for dt <= {MAX_STABLE_DT:g} s')
         self.answered = 0
         self.pub = self.create_publisher(ActuatorCommand, COMMAND_TOPIC, STREAM_QOS)
         self.create_subscription(ContactForce, CONTACT_FORCE_TOPIC, self._on_force,

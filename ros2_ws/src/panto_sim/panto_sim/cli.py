@@ -26,6 +26,8 @@ COMMAND_MODULES = (
     'panto_sim.cli_rrd',
     'panto_sim.cli_report',
     'panto_sim.cli_recover',
+    'panto_control.cli_optimize',
+    'panto_control.cli_compare',
 )
 
 

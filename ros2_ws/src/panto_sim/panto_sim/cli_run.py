@@ -29,8 +29,9 @@ def register(subparsers):
                              '(needs root/CAP_SYS_NICE; default 0 = normal scheduling)')
     parser.add_argument('--timeout-policy', choices=('hold', 'zero', 'stop'), default='hold',
                         help='lockstep: what a missing input does (default hold)')
-    parser.add_argument('--command-timeout', type=float, default=2.0, metavar='S',
-                        help='lockstep: wait for a command this long [s] (default 2)')
+    parser.add_argument('--command-timeout', type=float, default=1.0, metavar='S',
+                        help='lockstep: wait for a command this long [s]; realtime: a held '
+                             'command older than this counts as missed (default 1)')
     parser.add_argument('--startup-timeout', type=float, default=None, metavar='S',
                         help='wait for peers at start [s] (default 30; external 300)')
     parser.add_argument('--domain-id', type=int, default=None,

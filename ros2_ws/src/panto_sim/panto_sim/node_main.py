@@ -7,6 +7,7 @@ SIGINT/SIGTERM end the node cleanly with code 0.
 
 from __future__ import annotations
 
+import signal
 import sys
 
 import rclpy
@@ -27,11 +28,29 @@ def spin(node) -> int:
     return 0
 
 
-def run_node(factory, name, run=spin, startup_errors=(ValueError,), on_exit=None, args=None):
-    """Create the node with ``factory()`` and execute ``run(node) -> exit code``."""
-    rclpy.init(args=args)
+def run_node(factory, name, run=spin, startup_errors=(ValueError,), on_exit=None, args=None,
+             own_signals=False):
+    """Create the node with ``factory()`` and execute ``run(node) -> exit code``.
+
+    ``own_signals``: instead of rclpy's handler (which invalidates the context at once),
+    SIGINT/SIGTERM set ``node.stop_requested`` so a run loop can end its step, report and
+    return; before the node exists they interrupt as usual.
+    """
+    if own_signals:
+        rclpy.init(args=args, signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
+    else:
+        rclpy.init(args=args)
     node = None
     code = 0
+
+    def request_stop(signum, frame):
+        if node is None:
+            raise KeyboardInterrupt
+        node.stop_requested = signal.Signals(signum).name
+
+    if own_signals:
+        signal.signal(signal.SIGINT, request_stop)
+        signal.signal(signal.SIGTERM, request_stop)
     try:
         node = factory()
         code = run(node)

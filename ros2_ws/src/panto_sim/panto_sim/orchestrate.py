@@ -78,7 +78,7 @@ class RunConfig:
     real_time_factor: float = 1.0
     realtime_priority: int = 0
     timeout_policy: str = 'hold'
-    command_timeout: float = 2.0
+    command_timeout: float = 1.0
     startup_timeout: float = 30.0
     domain_id: int | None = None
     network: bool = False

@@ -170,6 +170,12 @@ class PantographParameters:
         missing = [n for n in cls.names() if n not in values]
         if missing and not allow_missing:
             raise ParameterError(f'{source}: missing parameter(s) {", ".join(missing)}')
+        for name, value in values.items():
+            # ROS declares these as doubles and refuses integers: so do we, for one file
+            if name in known and isinstance(value, int) and not isinstance(value, bool):
+                raise ParameterError(
+                    f'{source}: parameter {name!r} = {value} is an integer; write it as a '
+                    f'floating-point number ({value}.0) so ROS 2 accepts the same file')
         return cls(**{k: v for k, v in values.items() if k in known})
 
 

@@ -45,7 +45,7 @@ DEFAULT_OFFERED = {
     '/contact_force': qos_dict(depth=1000),
     '/catenary/support': qos_dict(depth=1000),
     '/pantograph/command': qos_dict(depth=1000),
-    '/clock': qos_dict(depth=10),
+    '/clock': qos_dict(depth=100),
     '/diagnostics': qos_dict(depth=10),
     RUN_INFO_TOPIC: qos_dict(depth=1, durability='transient_local'),
 }

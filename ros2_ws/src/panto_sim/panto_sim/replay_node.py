@@ -33,6 +33,7 @@ from .recorder_node import import_message_type
 
 DEFAULT_DEPTH = 1000
 SPIN_SLICE = 0.002  # [s] longest sleep between checks of the schedule
+BUSY_WAIT = 0.0005  # [s] before a message's time, the player stops sleeping and polls
 
 
 def replay_qos(offered_yaml: str) -> QoSProfile:
@@ -65,7 +66,7 @@ class ReplayNode(Node):
             read_only=True))
         self.declare_parameter('topics', [''], ParameterDescriptor(
             type=ParameterType.PARAMETER_STRING_ARRAY, read_only=True,
-            description='topics to replay (topic names; empty = every recorded topic)'))
+            description='topics to replay (topic names; [""] = every recorded topic)'))
         self.declare_parameter('clock', False, ParameterDescriptor(
             description='publish /clock with the simulation time of the replay (bool)',
             read_only=True))
@@ -142,11 +143,12 @@ class ReplayNode(Node):
                 t_first = log_time
                 wall0 = time.monotonic()
             target = wall0 + (log_time - t_first) * 1e-9 / self.rate
-            while True:
+            while True:  # sleep, then spin the last BUSY_WAIT for a precise start
                 remaining = target - time.monotonic()
                 if remaining <= 0 or stop.is_set():
                     break
-                time.sleep(min(remaining, SPIN_SLICE))
+                if remaining > BUSY_WAIT:
+                    time.sleep(min(remaining - BUSY_WAIT, SPIN_SLICE))
             if self.clock_publisher is not None and log_time != last_clock:
                 self.clock_publisher.publish(Clock(clock=Time(
                     sec=log_time // 1_000_000_000, nanosec=log_time % 1_000_000_000)))

@@ -61,6 +61,10 @@ class RunStopped(RuntimeError):
     """The run ended early by the timeout policy ``stop``."""
 
 
+class RunInterrupted(Exception):
+    """SIGINT/SIGTERM arrived: the run ends cleanly after the current step."""
+
+
 def taylor_stages(s, s_dot, s_ddot, dt):
     """Stage samples (s3, sd3) from one sample by second-order Taylor expansion."""
     h = np.array([0.0, 0.5 * dt, dt])
@@ -82,10 +86,11 @@ class SimulatorNode(Node):
             self, 'real_time_factor', 1.0, 'realtime mode: simulated seconds per wall-clock '
             'second [-]', float_range=(1e-3, 1e3))
         self.command_timeout = declare(
-            self, 'command_timeout', 2.0, 'lockstep: wall time to wait for the command of a '
-            'step before timeout_policy applies [s]', float_range=(0.0, 3600.0))
+            self, 'command_timeout', 1.0, 'lockstep: wall time to wait for the command of a '
+            'step before timeout_policy applies; realtime: age in simulation time after '
+            'which the held command counts as missed [s]', float_range=(0.0, 3600.0))
         self.support_timeout = declare(
-            self, 'support_timeout', 2.0, 'lockstep: wall time to wait for the support '
+            self, 'support_timeout', 1.0, 'lockstep: wall time to wait for the support '
             'sample of a step before timeout_policy applies [s]', float_range=(0.0, 3600.0))
         self.timeout_policy = declare(
             self, 'timeout_policy', hil_core.POLICY_HOLD, 'lockstep input timeout: hold the '
@@ -129,6 +134,9 @@ class SimulatorNode(Node):
         self.status_message = 'running'
         self.status_level = DiagnosticStatus.OK
         self._last_warning = -1.0
+        self._reanchor = False
+        self.stop_requested = None          # set to the signal name by SIGINT/SIGTERM
+        self._pace_factor = self.real_time_factor
 
         # -- publishers and subscriptions (messages reused: publish serializes a copy) --
         self._clock_msg, self._force_msg = Clock(), ContactForce()
@@ -158,6 +166,8 @@ class SimulatorNode(Node):
         for parameter in parameters:
             if parameter.name in RUNTIME_PARAMETERS:
                 setattr(self, parameter.name, parameter.value)
+                if parameter.name == 'real_time_factor':
+                    self._reanchor = True          # new pace from the current step on
         return SetParametersResult(successful=True)
 
     # ------------------------------------------------------------------ inputs
@@ -180,16 +190,22 @@ class SimulatorNode(Node):
 
     def _on_command(self, msg: ActuatorCommand):
         stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        step = step_of_stamp(stamp, self.dt)
+        if step <= self.commands.consumed_upto:       # late/out of order: counted, ignored
+            self.commands.put(step, None)
+            return
         value, reason = self.gate.filter(msg.force)
         if value is None:
             self._warn(reason)
             return
         self.commanded = True
-        self.commands.put(step_of_stamp(stamp, self.dt), value)
+        self.commands.put(step, value)
 
     def _spin_until(self, predicate, timeout):
         deadline = time.monotonic() + timeout
         while not predicate():
+            if self.stop_requested:
+                raise RunInterrupted(self.stop_requested)
             remaining = deadline - time.monotonic()
             if remaining <= 0:
                 return False
@@ -223,11 +239,15 @@ class SimulatorNode(Node):
                 return self.commands.take(k)
         else:
             found = self.commands.latest_at_or_before(k)
-            if found is not None:
+            fresh = found is not None and \
+                (k - found[0]) * self.dt <= self.command_timeout + 1e-12
+            if fresh:
                 self.stats.commands_used += 1
                 return found[1]
             if not self.commanded:
                 return 0.0
+            if found is not None:                 # stale: zero-order hold, reported
+                last = found[1]
         self.stats.commands_missed += 1
         return self._apply_policy('command', k, last)
 
@@ -243,8 +263,7 @@ class SimulatorNode(Node):
         if what == 'command':
             return last if policy == hil_core.POLICY_HOLD else 0.0
         if policy == hil_core.POLICY_HOLD and last is not None:
-            s3, sd3 = last
-            return np.full(3, s3[-1]), np.full(3, sd3[-1])
+            return np.full(3, last[0][-1]), np.zeros(3)   # support frozen where it was
         return np.zeros(3), np.zeros(3)
 
     # ------------------------------------------------------------------ outputs
@@ -353,7 +372,11 @@ class SimulatorNode(Node):
 
     def run(self) -> int:
         """Execute the whole run; returns the exit code."""
-        self.wait_for_peers()
+        try:
+            self.wait_for_peers()
+        except RunInterrupted as exc:
+            self.get_logger().info(f'{exc} before the first step: nothing run')
+            return 0
         self._publish_run_info()
         if self.mode == 'realtime' and self.realtime_priority > 0:
             self._set_realtime_priority()
@@ -368,12 +391,22 @@ class SimulatorNode(Node):
             gc.collect()
             gc.freeze()
             gc.disable()
-        wall0 = time.perf_counter()
+        self.get_logger().info('running: first step')
+        wall0 = anchor_wall = time.perf_counter()
+        anchor_step = 0
         next_diag = time.monotonic() + DIAGNOSTICS_PERIOD
         k = 0
         try:
             for k in range(self.steps + 1):
-                deadline = wall0 + k * self.dt / self.real_time_factor
+                if self.stop_requested:
+                    raise RunInterrupted(self.stop_requested)
+                if self._reanchor:
+                    self._reanchor = False
+                    anchor_wall = max(time.perf_counter(), anchor_wall + (k - anchor_step)
+                                      * self.dt / self._pace_factor)
+                    anchor_step = k
+                self._pace_factor = self.real_time_factor
+                deadline = anchor_wall + (k - anchor_step) * self.dt / self._pace_factor
                 if realtime:
                     self._pace(deadline)
                 if not (primed and k == 0):
@@ -401,6 +434,14 @@ class SimulatorNode(Node):
                         gc.collect(0)        # young objects only: well below a millisecond
                 if k < self.steps:
                     z = integ.step(z, u, s3, sd3, k)
+        except RunInterrupted as exc:
+            gc.enable()
+            self.status_level, self.status_message = DiagnosticStatus.WARN, \
+                f'stopped by {exc} at step {k}'
+            self.get_logger().info(f'{exc}: run stopped at step {k} (t = {k * self.dt:.6f} s)')
+            self.publish_diagnostics(k)
+            self._flush()
+            return 0
         except (SimulationError, RunStopped) as exc:
             gc.enable()
             self.status_level, self.status_message = DiagnosticStatus.ERROR, str(exc)
@@ -432,7 +473,7 @@ class SimulatorNode(Node):
 
 def main(args=None):
     run_node(SimulatorNode, 'simulator', run=SimulatorNode.run,
-             startup_errors=(ValueError, RunStopped), args=args)
+             startup_errors=(ValueError, RunStopped), args=args, own_signals=True)
 
 
 if __name__ == '__main__':

@@ -1,0 +1,352 @@
+"""Adjoint-based optimal feedforward (issue 4): exact discrete gradient, the nonlinear CG core
+against a linear-quadratic optimum, the line search on known 1-D functions, configuration
+validation, the CLI, and the reference result against the independent direct solve."""
+
+import math
+import os
+
+import numpy as np
+import pytest
+
+from panto_control.design import optimize_feedforward
+from panto_control.line_search import bracket, brent, line_search
+from panto_control.ocp import (ConfigError, LinearOCP, PantographOCP, QuadraticCost,
+                               default_reference_file, load_config)
+from panto_control.optimizer import OptimizerSettings, SpectralPreconditioner, minimize
+from panto_sim.feedforward_file import read_feedforward
+from panto_sim.params import load_parameters
+
+#: Independent multiple-shooting IPOPT optimum (same RK4 at dt = 0.02 s, no projection).
+J_IPOPT = 3927.0
+
+
+@pytest.fixture(scope='module')
+def params():
+    return load_parameters()
+
+
+def central_differences(cost, u, h):
+    """Central finite-difference gradient of cost at u, step h [N]."""
+    grad = np.empty_like(u)
+    for k in range(u.size):
+        e = np.zeros_like(u)
+        e[k] = h
+        grad[k] = (cost(u + e) - cost(u - e)) / (2.0 * h)
+    return grad
+
+
+# ---------------------------------------------------------------------------- gradient
+@pytest.mark.parametrize('seed', [0, 1, 2])
+@pytest.mark.parametrize('variant', [dict(), dict(quadrature='trapezoid'),
+                                     dict(quadrature='rk4'), dict(projection=False)],
+                         ids=['left', 'trapezoid', 'rk4', 'no-projection'])
+def test_adjoint_gradient_matches_central_differences(params, seed, variant):
+    """Reference problem at a 0.5 s horizon, random u: |G - G_fd| / |G| <= 1e-6."""
+    problem = PantographOCP(params, load_config(horizon=0.5, **variant))
+    rng = np.random.default_rng(seed)
+    u = rng.normal(0.0, 60.0, problem.N)
+    J, G = problem.cost_and_gradient(u)
+    assert J == problem.cost(u)                 # the line search sees the same cost
+    fd = central_differences(problem.cost, u, 0.05)
+    assert np.linalg.norm(G - fd) / np.linalg.norm(G) <= 1e-6
+
+
+def test_adjoint_gradient_reference_start(params):
+    """At u = 0 (the optimizer's start) over 1 s: same check, every component."""
+    problem = PantographOCP(params, load_config(horizon=1.0))
+    u = problem.initial_guess()
+    _, G = problem.cost_and_gradient(u)
+    fd = central_differences(problem.cost, u, 0.05)
+    assert np.linalg.norm(G - fd) / np.linalg.norm(G) <= 1e-6
+    assert np.max(np.abs(G - fd)) <= 1e-6 * np.max(np.abs(G))
+
+
+# ---------------------------------------------------------------------------- LQ problem
+def mass_spring(dt, m=1.0, k=40.0, c=0.4):
+    """RK4 step matrices of m x'' + c x' + k x = u (zero-order hold): exact linear maps."""
+    A = np.array([[0.0, 1.0], [-k / m, -c / m]])
+    B = np.array([0.0, 1.0 / m])
+    M = dt * A
+    eye = np.eye(2)
+    Ad = eye + M + M @ M / 2 + M @ M @ M / 6 + M @ M @ M @ M / 24
+    Bd = dt * (eye + M / 2 + M @ M / 6 + M @ M @ M / 24) @ B
+    return Ad, Bd
+
+
+def lq_problem(quadrature, N=60, dt=0.05):
+    Ad, Bd = mass_spring(dt)
+    t = dt * np.arange(N + 1)
+    w = np.column_stack([np.zeros(N), dt * 3.0 * np.sin(2 * np.pi * 1.3 * t[:-1])])
+    D = 2.0 * np.cos(2 * np.pi * 0.7 * t)
+    cost = QuadraticCost(Q_T=np.array([50.0, 5.0]), Q_z=np.array([10.0, 1.0]), Q_u=0.05,
+                         Q_F=2.0, z_ref=np.array([0.1, 0.0]), u_ref=0.5, F_ref=-3.0,
+                         quadrature=quadrature)
+    return LinearOCP(Ad, Bd, np.array([40.0, 0.4]), np.array([0.2, 0.0]), cost, dt, N, w=w,
+                     D=D)
+
+
+def lq_optimum(problem):
+    """The exact optimum: the linear KKT (normal) equations of the batch least squares."""
+    c, N, dt = problem.cost_function, problem.N, problem.dt
+    n = problem.A.shape[0]
+    free = np.zeros((N + 1, n))                        # response to z0 and w, u = 0
+    S = np.zeros((N + 1, n, N))                        # dz_k / du
+    free[0] = problem.z0
+    for k in range(N):
+        free[k + 1] = problem.A @ free[k] + problem.w[k]
+        S[k + 1] = problem.A @ S[k]
+        S[k + 1][:, k] += problem.B
+    weights = c.node_weights(N)
+    rows, rhs = [], []
+    for k in range(N + 1):
+        for i in range(n):
+            scale = math.sqrt(dt * weights[k] * c.Q_z[i])
+            rows.append(scale * S[k][i])
+            rhs.append(-scale * (free[k][i] - c.z_ref[i]))
+        scale = math.sqrt(dt * weights[k] * c.Q_F)
+        rows.append(scale * (problem.C @ S[k]))
+        rhs.append(-scale * (problem.C @ free[k] + problem.D[k] - c.F_ref))
+    for i in range(n):
+        scale = math.sqrt(c.Q_T[i])
+        rows.append(scale * S[N][i])
+        rhs.append(-scale * (free[N][i] - c.z_ref[i]))
+    for j in range(N):
+        row = np.zeros(N)
+        row[j] = math.sqrt(dt * c.Q_u)
+        rows.append(row)
+        rhs.append(math.sqrt(dt * c.Q_u) * c.u_ref)
+    A, b = np.array(rows), np.array(rhs)
+    return np.linalg.solve(A.T @ A, A.T @ b)
+
+
+def riccati_optimum(problem):
+    """The same optimum by the backward Riccati recursion (left rule, affine terms).
+
+    Stage cost 1/2 z^T Qk z + q_k^T z + 1/2 r u^2 - r u_ref u, dynamics z' = A z + B u + w_k.
+    """
+    c, N, dt = problem.cost_function, problem.N, problem.dt
+    A, b, C = problem.A, problem.B, problem.C
+    Qk = dt * (np.diag(c.Q_z) + c.Q_F * np.outer(C, C))
+    r = dt * c.Q_u
+    P = np.diag(c.Q_T)
+    p = -np.diag(c.Q_T) @ c.z_ref
+    gains = []
+    for k in range(N - 1, -1, -1):
+        q = -dt * (np.diag(c.Q_z) @ c.z_ref) + dt * c.Q_F * (problem.D[k] - c.F_ref) * C
+        Huu = r + b @ P @ b
+        Hux = b @ P @ A
+        hu = b @ (P @ problem.w[k] + p) - r * c.u_ref
+        K, kff = -Hux / Huu, -hu / Huu
+        gains.append((K, kff))
+        # V_k(z) = 1/2 z^T P_k z + p_k^T z + const with u = K z + kff minimizing it.
+        P, p = Qk + A.T @ P @ A + np.outer(Hux, K), q + A.T @ (P @ problem.w[k] + p) + Hux * kff
+    gains.reverse()
+    z, u = problem.z0.copy(), np.empty(N)
+    for k, (K, kff) in enumerate(gains):
+        u[k] = K @ z + kff
+        z = A @ z + b * u[k] + problem.w[k]
+    return u
+
+
+@pytest.mark.parametrize('quadrature', ['left', 'trapezoid'])
+@pytest.mark.parametrize('variant', ['PR+', 'FR'])
+def test_optimizer_matches_lq_optimum(quadrature, variant):
+    problem = lq_problem(quadrature)
+    u_star = lq_optimum(problem)
+    settings = OptimizerSettings(variant=variant, gtol=1e-8, ftol=0.0, max_iter=500,
+                                 line_rtol=1e-6, precondition=False)
+    result = minimize(problem, np.zeros(problem.N), settings)
+    assert result.converged, result.message
+    assert np.max(np.abs(result.u - u_star)) <= 1e-6 * np.max(np.abs(u_star))
+    assert np.all(np.diff(result.cost_history()) <= 0.0)
+
+
+def test_riccati_and_kkt_agree():
+    """The two exact LQ solutions used as the truth coincide (left rule)."""
+    problem = lq_problem('left')
+    u_kkt = lq_optimum(problem)
+    u_ric = riccati_optimum(problem)
+    assert np.max(np.abs(u_kkt - u_ric)) <= 1e-9 * np.max(np.abs(u_kkt))
+
+
+def test_lq_gradient_is_exact():
+    problem = lq_problem('trapezoid')
+    u = np.random.default_rng(3).normal(size=problem.N)
+    _, G = problem.cost_and_gradient(u)
+    fd = central_differences(problem.cost, u, 1e-3)
+    assert np.linalg.norm(G - fd) / np.linalg.norm(G) <= 1e-8
+
+
+def test_preconditioned_cg_on_lq_problem():
+    """A (crude) SPD preconditioner does not change the optimum."""
+    problem = lq_problem('left')
+    u_star = lq_optimum(problem)
+    L = 2 * problem.N
+    symbol = 1.0 + np.linspace(0.0, 3.0, L // 2 + 1)
+    settings = OptimizerSettings(gtol=1e-8, ftol=0.0, max_iter=500, line_rtol=1e-6)
+    result = minimize(problem, np.zeros(problem.N), settings,
+                      preconditioner=SpectralPreconditioner(symbol, problem.N, length=L))
+    assert result.converged
+    assert np.max(np.abs(result.u - u_star)) <= 1e-6 * np.max(np.abs(u_star))
+
+
+# ---------------------------------------------------------------------------- line search
+def test_brent_and_bracket_on_known_functions():
+    quadratic = lambda a: (a - 2.0) ** 2 + 1.0               # noqa: E731
+    quartic = lambda a: (a - 1.5) ** 4 + 0.3 * (a - 1.5) ** 2 - 1.0   # noqa: E731
+    for phi, a_min in ((quadratic, 2.0), (quartic, 1.5)):
+        a, b, c, fa, fb, fc, _ = bracket(phi, 0.0, phi(0.0), 0.1, phi(0.1))
+        assert min(a, c) < a_min < max(a, c) and fb < fa and fb <= fc
+        x, fx, _ = brent(phi, a, b, c, fa, fb, fc, rtol=1e-8, parabolic_exit=False)
+        assert abs(x - a_min) < 1e-6
+        assert fx == pytest.approx(phi(a_min), abs=1e-12)
+
+
+@pytest.mark.parametrize('curvature', [None, 1e-3, 2.0, 1e3])
+def test_line_search_finds_minimum(curvature):
+    """Whatever the Taylor curvature guess (none, far too small, right, far too large)."""
+    quadratic = lambda a: 3.0 * (a - 0.7) ** 2 + 5.0         # noqa: E731
+    quartic = lambda a: (a - 2.5) ** 4 + 0.01 * (a - 2.5) ** 2   # noqa: E731
+    for phi, slope, a_min, tol in ((quadratic, -4.2, 0.7, 1e-9),
+                                   (quartic, -4 * 2.5 ** 3 - 0.05, 2.5, 2e-2)):
+        res = line_search(phi, phi(0.0), slope, curvature=curvature, rtol=1e-6)
+        assert res.success
+        assert abs(res.alpha - a_min) < tol
+        assert res.value < phi(0.0)
+
+
+def test_line_search_backs_off_non_finite_costs():
+    phi = lambda a: math.inf if a > 1.0 else (a - 0.5) ** 2    # noqa: E731
+    res = line_search(phi, 0.25, -1.0, curvature=1e-6)
+    assert res.success and abs(res.alpha - 0.5) < 1e-3
+
+
+def test_cost_decreases_monotonically(params):
+    problem = PantographOCP(params, load_config(horizon=2.0))
+    result = minimize(problem, settings=load_config().optimizer)
+    history = result.cost_history()
+    assert result.converged
+    assert np.all(np.diff(history) <= 0.0)
+    assert len(history) == result.iterations + 1
+    assert history[-1] < 0.05 * history[0]
+
+
+# ---------------------------------------------------------------------------- config
+@pytest.mark.parametrize('text, fragment', [
+    ('cost: {Q_u: 0}', 'Q_u'),
+    ('cost: {Q_T: [1, 2, 3]}', 'Q_T'),
+    ('cost: {Q_z: [1, 1, 1, -1, 1, 1, 1, 1]}', 'Q_z[3]'),
+    ('cost: {F_ref: nan}', 'F_ref'),
+    ('cost: {quadrature: simpson}', 'quadrature'),
+    ('problem: {dt: 0.03}', 'whole number'),
+    ('problem: {horizon: -1}', 'horizon'),
+    ('problem: {colour: red}', 'problem.colour'),
+    ('weights: {}', 'unknown section'),
+    ('optimizer: {variant: BFGS}', 'variant'),
+    ('optimizer: {max_iter: 2.5}', 'max_iter'),
+    ('optimizer: {line_rtol: 2}', 'line_rtol'),
+    ('cost: [1, 2', 'not valid YAML'),
+])
+def test_config_validation(tmp_path, text, fragment):
+    path = tmp_path / 'ff.yaml'
+    path.write_text(text + '\n')
+    with pytest.raises(ConfigError) as info:
+        load_config(str(path))
+    message = str(info.value)
+    assert fragment in message and '\n' not in message
+
+
+def test_default_config_is_the_paper():
+    cfg = load_config()
+    assert cfg.Q_T == (100.0,) * 8 and cfg.Q_z == (100.0,) * 8
+    assert (cfg.Q_u, cfg.Q_F, cfg.F_ref, cfg.u_ref) == (0.01, 100.0, -30.0, 0.0)
+    assert cfg.z_ref == (0.0,) * 8
+    assert (cfg.horizon, cfg.dt, cfg.steps, cfg.u_initial) == (10.0, 0.02, 500, 0.0)
+    assert cfg.quadrature == 'left' and cfg.projection
+
+
+# ---------------------------------------------------------------------------- CLI
+def test_cli_bad_input_is_one_line(tmp_path, capsys):
+    from panto_sim.cli import main
+
+    bad = tmp_path / 'bad.yaml'
+    bad.write_text('cost: {Q_F: -1}\n')
+    assert main(['optimize', '--config', str(bad), '--out', str(tmp_path / 'u.csv')]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count('\n') == 0 and 'Q_F' in err and 'Traceback' not in err
+    assert main(['compare', '--feedforward', str(tmp_path / 'missing.csv')]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count('\n') == 0 and 'does not exist' in err
+
+
+@pytest.mark.slow
+def test_cli_optimize_and_compare(tmp_path, capsys):
+    from panto_sim.cli import main
+
+    out = tmp_path / 'ff.csv'
+    assert main(['optimize', '--duration', '2', '--out', str(out), '--no-progress']) == 0
+    ff = read_feedforward(str(out))
+    assert ff.steps == 100 and ff.metadata['converged']
+    assert ff.metadata['cost_history_length'] == ff.metadata['iterations'] + 1
+    assert os.path.isfile(tmp_path / ff.metadata['history_file'])
+    capsys.readouterr()
+    assert main(['compare', '--feedforward', str(out), '--out-dir', str(tmp_path / 'f')]) == 0
+    text = capsys.readouterr().out
+    assert 'lambda_F' in text and '82.064' in text and 'theta3_dot' in text
+    names = sorted(os.listdir(tmp_path / 'f'))
+    assert len(names) == 10 and 'fig11_contact_force.png' in names
+    assert 'fig13_optimization.png' in names
+
+
+# ---------------------------------------------------------------------------- reference
+@pytest.mark.slow
+def test_reference_result_meets_targets(params):
+    """dt = 0.02 s, T = 10 s, the paper's weights; see ocp.py for the discretization."""
+    design = optimize_feedforward(params, load_config())
+    res = design.result
+    assert res.converged, res.message
+    assert np.all(np.diff(res.cost_history()) <= 0.0)
+    # Our (projected) problem: at least as good as the independent optimum, and converged to
+    # its own optimum J* = 3819.3597 (a tight solve, gtol 1e-9, agrees to 1e-6).
+    assert res.cost <= J_IPOPT * 1.005
+    assert res.cost == pytest.approx(3819.3597, rel=1e-6)
+    assert design.std_reduction >= 0.95
+    assert design.mean_change > 0.0                    # mean moves toward F~ = -30 N
+
+
+@pytest.mark.slow
+def test_reproduces_independent_direct_solve(params):
+    """Without the projection the transcription is the IPOPT one: J* = 3927 within 0.5 %."""
+    design = optimize_feedforward(params, load_config(projection=False))
+    assert design.result.converged
+    assert design.result.cost == pytest.approx(J_IPOPT, rel=0.005)
+    assert design.std_reduction >= 0.95
+
+
+@pytest.mark.slow
+def test_fine_step_reaches_99_percent(params):
+    design = optimize_feedforward(params, load_config(dt=0.005))
+    assert design.result.converged
+    assert design.std_reduction >= 0.99
+
+
+@pytest.mark.slow
+def test_shipped_reference_is_reproducible(params, tmp_path):
+    """Regenerate with the CLI defaults; |u - u_shipped| <= 0.05 N (max|u| ~ 195 N).
+
+    The default stop (gtol 1e-5) leaves u within ~4e-3 N of the exact optimum, so two
+    converged runs agree far better than the tolerance, which leaves room for round-off
+    differences between platforms.
+    """
+    from panto_sim.cli import main
+
+    shipped = read_feedforward(default_reference_file())
+    out = tmp_path / 'ref.csv'
+    assert main(['optimize', '--out', str(out), '--no-progress']) == 0
+    fresh = read_feedforward(str(out))
+    assert fresh.dt == shipped.dt and fresh.steps == shipped.steps == 500
+    assert shipped.metadata['parameters_digest'] == params.digest()
+    assert shipped.metadata['converged']
+    assert np.max(np.abs(fresh.u - shipped.u)) <= 0.05
+    assert fresh.metadata['final_cost'] == pytest.approx(shipped.metadata['final_cost'],
+                                                         rel=1e-7)

@@ -1,0 +1,336 @@
+"""Reliability: bad input gets one clear error, faults are survived and reported, load is held.
+Multi-process tests on the run's isolated ROS domain."""
+
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+from panto_msgs.msg import ActuatorCommand
+from rcl_interfaces.msg import Parameter as ParameterMsg
+from rcl_interfaces.msg import ParameterType, ParameterValue
+from rcl_interfaces.srv import SetParameters
+
+from hil_helpers import TOPICS, Listener, finish, node_cmd, start_run, wait_all
+from panto_sim.feedforward_file import Feedforward, FeedforwardFileError, read_feedforward
+from panto_sim.integrator import simulate
+from panto_sim.params import default_parameter_file, load_parameters
+
+REFERENCE_YAML = open(default_parameter_file(), encoding='utf-8').read()
+
+BAD_FILES = {
+    'missing': (REFERENCE_YAML.replace('    m3: 15.0', ''), 'm3'),
+    'unknown': (REFERENCE_YAML.replace('    m3: 15.0', '    m3: 15.0\n    m6: 1.0'), 'm6'),
+    'wrong type': (REFERENCE_YAML.replace('k1: 50000.0', 'k1: stiff'), 'k1'),
+    'integer': (REFERENCE_YAML.replace('k1: 50000.0', 'k1: 50000'), 'k1'),
+    'nan': (REFERENCE_YAML.replace('L4: 0.90', 'L4: .nan'), 'L4'),
+    'inf': (REFERENCE_YAML.replace('H1: 0.145', 'H1: .inf'), 'H1'),
+    'negative mass': (REFERENCE_YAML.replace('m5: 7.5', 'm5: -7.5'), 'm5'),
+    'zero length': (REFERENCE_YAML.replace('L2: 0.08', 'L2: 0.0'), 'L2'),
+    'negative damping': (REFERENCE_YAML.replace('r2: 10.0', 'r2: -1.0'), 'r2'),
+    'open loop': (REFERENCE_YAML.replace('theta3_0: -0.698132', 'theta3_0: -0.6'), 'loop'),
+    'zero dt': (REFERENCE_YAML.replace('dt: 0.02', 'dt: 0.0'), 'dt'),
+    'negative duration': (REFERENCE_YAML.replace('duration: 10.0', 'duration: -1.0'),
+                          'duration'),
+}
+
+
+def error_lines(text):
+    return [line for line in text.splitlines() if 'error' in line.lower()]
+
+
+@pytest.mark.parametrize('case', sorted(BAD_FILES))
+def test_bad_parameter_file_is_refused_by_cli_and_node(case, tmp_path, spawn):
+    text, name = BAD_FILES[case]
+    path = tmp_path / 'bad.yaml'
+    path.write_text(text)
+    cli = subprocess.run([sys.executable, '-m', 'panto_sim.cli', 'simulate', '--params',
+                          str(path), '--out', str(tmp_path / 'run.csv')],
+                         capture_output=True, text=True, timeout=120)
+    output = cli.stdout + cli.stderr
+    assert cli.returncode != 0
+    assert 'Traceback' not in output, output
+    lines = error_lines(output)
+    assert len(lines) == 1 and name in lines[0], output
+    assert not (tmp_path / 'run.csv').exists()
+    node = spawn(node_cmd('panto_sim', 'simulator', params_file=str(path)))
+    out, err = node.communicate(timeout=120)
+    assert node.returncode != 0
+    assert 'Traceback' not in out + err, out + err
+    lines = error_lines(out + err)
+    assert lines and name in lines[-1], out + err
+
+
+def test_runtime_parameter_changes_are_checked(spawn, tmp_path):
+    listener = Listener(TOPICS)
+    client = listener.node.create_client(SetParameters, '/simulator/set_parameters')
+
+    def set_parameter(name, value):
+        if isinstance(value, float):
+            pv = ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=value)
+        else:
+            pv = ParameterValue(type=ParameterType.PARAMETER_STRING, string_value=value)
+        future = client.call_async(SetParameters.Request(
+            parameters=[ParameterMsg(name=name, value=pv)]))
+        assert listener.wait_for(future.done, 10)
+        return future.result().results[0]
+
+    try:
+        simulator, _, logs = start_run(spawn, tmp_path, 0.001, 4.0, mode='realtime')
+        assert client.wait_for_service(timeout_sec=20)
+        assert listener.wait_for(lambda: listener.messages['/pantograph/state'], 20)
+        read_only = set_parameter('k1', 1.0)
+        assert not read_only.successful and 'read-only' in read_only.reason.lower()
+        bad_policy = set_parameter('timeout_policy', 'retry')
+        assert not bad_policy.successful and 'timeout_policy' in bad_policy.reason
+        bad_range = set_parameter('real_time_factor', -1.0)
+        assert not bad_range.successful
+        faster = set_parameter('real_time_factor', 2.0)
+        assert faster.successful
+        start = time.monotonic()
+        finish(simulator, logs, timeout=60)
+        elapsed = time.monotonic() - start
+        assert listener.wait_for(lambda: any(
+            kv.key == 'step' and kv.value == '4000' for msg in listener.messages['/diagnostics']
+            for kv in msg.status[0].values), 10)
+    finally:
+        listener.close()
+    # 4 s at real-time factor 1 changed early to 2: the run ends in well under 4 s
+    assert elapsed < 3.5
+
+
+def test_bad_commands_never_reach_the_integrator(spawn, tmp_path):
+    """NaN/Inf rejected (policy applies), beyond u_max saturated, stale stamps ignored."""
+    params = load_parameters().replace(duration=1.0)
+    plan = {5: float('nan'), 6: 5e6, 7: -5e6, 8: float('inf')}
+
+    def answer(listener, msg):
+        command = ActuatorCommand()
+        command.header.stamp = msg.header.stamp
+        command.step = msg.step
+        command.force = plan.get(msg.step, 10.0 + msg.step)
+        listener.publishers['/pantograph/command'].publish(command)
+        if msg.step == 20:                       # a late duplicate for a past step
+            stale = ActuatorCommand()
+            stale.header.stamp.sec, stale.header.stamp.nanosec = 0, 60_000_000
+            stale.force = 999.0
+            listener.publishers['/pantograph/command'].publish(stale)
+
+    listener = Listener(TOPICS, on_message={'/contact_force': answer},
+                        publishers={'/pantograph/command': ActuatorCommand})
+    try:
+        simulator, _, logs = start_run(spawn, tmp_path, params.dt, params.duration,
+                                       controller='external', command_timeout=0.2,
+                                       u_max=500.0)
+        finish(simulator, logs)
+        assert listener.wait_for(lambda: len(listener.messages['/pantograph/state']) >= 51, 10)
+    finally:
+        listener.close()
+    u = {m.step: m.u for m in listener.messages['/pantograph/state']}
+    assert all(np.isfinite(list(u.values())))
+    assert u[5] == u[4] == 14.0                  # NaN rejected: held (policy hold)
+    assert u[6] == 500.0 and u[7] == -500.0      # saturated to u_max
+    assert u[8] == -500.0                        # Inf rejected: held
+    assert u[21] == 31.0                         # the stale command changed nothing
+    values = {kv.key: kv.value for kv in listener.messages['/diagnostics'][-1].status[0].values}
+    assert int(values['commands_rejected_nonfinite']) == 2
+    assert int(values['commands_saturated']) == 2
+    assert int(values['commands_missed']) == 2
+    assert int(values['commands_stale']) >= 1
+
+
+def test_numerical_failure_stops_with_step_time_and_cause(spawn, tmp_path):
+    """A stiffness the step cannot resolve: the run stops, names step/time, ERROR status."""
+    bad = tmp_path / 'stiff.yaml'
+    bad.write_text(REFERENCE_YAML.replace('k3: 10000.0', 'k3: 1000000000.0'))
+    listener = Listener(TOPICS)
+    try:
+        log = open(tmp_path / 'catenary.log', 'w+', encoding='utf-8')
+        spawn(node_cmd('panto_sim', 'catenary', params_file=str(bad), use_sim_time=True),
+              stdout=log, stderr=log)
+        failing = spawn(node_cmd('panto_sim', 'simulator', params_file=str(bad),
+                                 wait_for_subscribers=1))
+        out, err = failing.communicate(timeout=60)
+        assert listener.wait_for(lambda: listener.messages['/diagnostics'], 5)
+    finally:
+        listener.close()
+    assert failing.returncode == 1
+    line = error_lines(out + err)[-1]
+    assert 'step' in line and 't = ' in line and ('non-finite' in line or 'Newton' in line)
+    final = listener.messages['/diagnostics'][-1].status[0]
+    assert final.level == final.ERROR
+    steps = sorted({m.step for m in listener.messages['/pantograph/state']})
+    assert steps == list(range(len(steps)))     # every state up to the failure published
+    assert 0 < len(steps) < 100                 # it stopped early
+
+
+@pytest.fixture
+def feedforward_1ms(tmp_path):
+    t = 0.001 * np.arange(5000)
+    path = tmp_path / 'ff_1ms.csv'
+    Feedforward(dt=0.001, u=20.0 + 0.0 * t).write(str(path))
+    return str(path)
+
+
+@pytest.mark.parametrize('policy', ['hold', 'zero', 'stop'])
+def test_controller_killed_in_lockstep(spawn, tmp_path, feedforward_1ms, policy):
+    listener = Listener(TOPICS)
+    try:
+        simulator, procs, logs = start_run(spawn, tmp_path, 0.001, 5.0, controller='feedforward',
+                                           feedforward=feedforward_1ms, timeout_policy=policy,
+                                           command_timeout=0.3)
+        assert listener.wait_for(lambda: len(listener.messages['/pantograph/state']) > 500, 30)
+        procs['feedforward'].send_signal(signal.SIGKILL)
+        code = wait_all([simulator], 120)[0]
+        assert listener.wait_for(lambda: listener.messages['/diagnostics'], 5)
+    finally:
+        listener.close()
+    states = sorted(listener.messages['/pantograph/state'], key=lambda m: m.step)
+    values = {kv.key: kv.value for kv in listener.messages['/diagnostics'][-1].status[0].values}
+    assert int(values['commands_missed']) >= 1
+    if policy == 'stop':
+        assert code == 1
+        assert states[-1].step < 5000
+        return
+    assert code == 0
+    assert states[-1].step == 5000                # the run completed
+    held = 20.0 if policy == 'hold' else 0.0
+    assert states[-2].u == held
+    assert {m.u for m in states[:400]} == {20.0}
+
+
+def test_controller_killed_in_realtime(spawn, tmp_path, feedforward_1ms):
+    listener = Listener(TOPICS)
+    try:
+        simulator, procs, logs = start_run(spawn, tmp_path, 0.001, 5.0, controller='feedforward',
+                                           feedforward=feedforward_1ms, mode='realtime',
+                                           command_timeout=0.1)
+        assert listener.wait_for(lambda: len(listener.messages['/pantograph/state']) > 1000, 30)
+        procs['feedforward'].send_signal(signal.SIGKILL)
+        finish(simulator, logs, timeout=60)
+        assert listener.wait_for(lambda: len(listener.messages['/pantograph/state']) >= 5001, 5)
+    finally:
+        listener.close()
+    states = sorted(listener.messages['/pantograph/state'], key=lambda m: m.step)
+    assert [m.step for m in states] == list(range(5001))
+    assert states[-1].u == 20.0                    # kept running on the last command
+    final = listener.messages['/diagnostics'][-1].status[0]
+    values = {kv.key: kv.value for kv in final.values}
+    assert int(values['commands_missed']) > 0 and final.level == final.WARN
+
+
+def test_catenary_killed_in_lockstep(spawn, tmp_path):
+    listener = Listener(TOPICS)
+    try:
+        simulator, procs, logs = start_run(spawn, tmp_path, 0.001, 5.0, support_timeout=0.3)
+        assert listener.wait_for(lambda: len(listener.messages['/pantograph/state']) > 500, 30)
+        procs['catenary'].send_signal(signal.SIGKILL)
+        finish(simulator, logs, timeout=120)
+        assert listener.wait_for(lambda: len(listener.messages['/pantograph/state']) >= 5001, 5)
+    finally:
+        listener.close()
+    states = sorted(listener.messages['/pantograph/state'], key=lambda m: m.step)
+    assert states[-1].step == 5000
+    # hold: the support stays at its last value, with zero velocity
+    assert states[-1].s == states[-2].s and states[-1].s_dot == 0.0
+    values = {kv.key: kv.value for kv in listener.messages['/diagnostics'][-1].status[0].values}
+    assert int(values['support_missed']) > 0
+
+
+def test_simulator_sigint_shuts_everything_down_and_finalizes_the_recording(tmp_path):
+    """SIGINT to the simulator mid-run: all nodes exit, the MCAP is finalized."""
+    from panto_sim.mcap_read import open_run
+    env = dict(os.environ)
+    proc = subprocess.Popen([sys.executable, '-m', 'panto_sim.cli', 'run', '--dt', '0.001',
+                             '--duration', '30', '--record', str(tmp_path), '--name', 'cut'],
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env)
+    log = tmp_path / 'logs' / 'simulator.log'
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline and not (log.exists() and 'first step' in log.read_text()):
+        time.sleep(0.2)
+    time.sleep(2.0)
+    sim_pid = subprocess.run(['pgrep', '-f', f'lib/panto_sim/simulator.*{tmp_path}'],
+                             capture_output=True, text=True).stdout.split()
+    if not sim_pid:
+        sim_pid = subprocess.run(['pgrep', '-n', '-f', 'lib/panto_sim/simulator'],
+                                 capture_output=True, text=True).stdout.split()
+    os.kill(int(sim_pid[0]), signal.SIGINT)
+    out, _ = proc.communicate(timeout=60)
+    run = open_run(str(tmp_path / 'cut.mcap'))          # summary present: finalized
+    steps = [m.step for m in run.decoded('/pantograph/state')]
+    assert 100 < len(steps) < 30001
+    assert steps == list(range(len(steps)))             # nothing lost up to the signal
+    assert run.counts['/contact_force'] >= len(steps) - 1
+    remaining = subprocess.run(['pgrep', '-f', str(tmp_path)], capture_output=True, text=True)
+    assert remaining.stdout.strip() == '', out
+
+
+def test_feedforward_file_errors_are_clear(tmp_path):
+    cases = {
+        'columns': ('time,force\n0,1\n', 'header'),
+        'nonmonotonic': ('t,u\n0,1\n0.02,2\n0.01,3\n', 'not increasing'),
+        'nonuniform': ('t,u\n0,1\n0.02,2\n0.05,3\n', 'not uniform'),
+        'text': ('t,u\n0,1\n0.02,abc\n', 'row 2'),
+        'nan': ('t,u\n0,1\n0.02,nan\n', 'non-finite'),
+        'truncated': ('# panto-feedforward {"dt": 0.02, "steps": 5}\nt,u\n0,1\n0.02,2\n',
+                      'truncated'),
+    }
+    for name, (text, words) in cases.items():
+        path = tmp_path / f'{name}.csv'
+        path.write_text(text)
+        with pytest.raises(FeedforwardFileError, match=words):
+            read_feedforward(str(path))
+    good = tmp_path / 'good.csv'
+    Feedforward(dt=0.02, u=np.ones(100)).write(str(good))
+    with pytest.raises(FeedforwardFileError, match='dt'):
+        read_feedforward(str(good)).check_fits(0.01, 1.0)
+    with pytest.raises(FeedforwardFileError, match='covers'):
+        read_feedforward(str(good)).check_fits(0.02, 10.0)
+
+
+@pytest.mark.slow
+def test_sixty_second_lockstep_run_with_recorder_loses_nothing(tmp_path):
+    """60 s at dt = 1 ms with the recorder: every message of every topic is in the file."""
+    from panto_sim.mcap_read import open_run
+    result = subprocess.run([sys.executable, '-m', 'panto_sim.cli', 'run', '--dt', '0.001',
+                             '--duration', '60', '--controller', 'pid', '--record',
+                             str(tmp_path), '--name', 'long'],
+                            capture_output=True, text=True, timeout=600)
+    assert result.returncode == 0, result.stdout + result.stderr
+    run = open_run(str(tmp_path / 'long.mcap'))
+    assert run.counts['/pantograph/state'] == 60001
+    assert run.counts['/contact_force'] == 60001
+    assert run.counts['/catenary/support'] == 60000
+    assert run.counts['/pantograph/command'] >= 60000
+    steps = np.array([m.step for m in run.decoded('/contact_force')])
+    assert np.array_equal(steps, np.arange(60001))
+    recorder_log = (tmp_path / 'logs' / 'recorder.log').read_text()
+    assert 'error' not in recorder_log.lower(), recorder_log
+
+
+def test_two_runs_on_different_domains_do_not_interfere(tmp_path):
+    """Two lockstep runs at once, different controllers and domains, each as if alone."""
+    from panto_sim.mcap_read import open_run
+    runs = {}
+    for name, controller, domain in (('a', 'none', 211), ('b', 'feedforward', 212)):
+        runs[name] = subprocess.Popen(
+            [sys.executable, '-m', 'panto_sim.cli', 'run', '--controller', controller,
+             '--domain-id', str(domain), '--record', str(tmp_path / name), '--name', 'run'],
+            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    for name, proc in runs.items():
+        out, _ = proc.communicate(timeout=300)
+        assert proc.returncode == 0, out
+    params = load_parameters()
+    ff = read_feedforward(os.path.join(
+        os.path.dirname(__import__('panto_control').__file__), '..', 'config',
+        'feedforward_reference.csv'))
+    expected = {'a': simulate(params).contact_force,
+                'b': simulate(params, u=ff.u[:params.steps]).contact_force}
+    for name in runs:
+        run = open_run(str(tmp_path / name / 'run.mcap'))
+        forces = np.array([m.force for m in run.decoded('/contact_force')])
+        assert forces.shape == (501,)
+        assert np.abs(forces - expected[name]).max() <= 1e-6
