@@ -161,7 +161,7 @@ def test_executables_installed(pkg, ws_install):
 def test_cli_help_lists_commands(ros_env):
     out = subprocess.run([sys.executable, '-m', 'panto_sim.cli'], env=ros_env, check=True,
                          capture_output=True, text=True, timeout=60).stdout
-    assert 'smoke' in out and 'study' in out
+    assert 'smoke' in out and 'study' in out and 'simulate' in out
 
 
 def test_cli_smoke(ros_env):

@@ -18,6 +18,7 @@ import sys
 
 #: Modules providing the commands, in the order they are listed by ``panto --help``.
 COMMAND_MODULES = (
+    'panto_sim.cli_study',
     'panto_sim.cli_smoke',
     'panto_sim.cli_simulate',
     'panto_sim.cli_run',

@@ -4,8 +4,6 @@ This process publishes a PantographState with known, non-trivial values on a fre
 a child process (``python -m panto_sim.cli_smoke --listen TOPIC``) subscribes, prints the
 first message it receives as JSON and exits.  The command succeeds when every field arrived
 unchanged.  It uses the environment's ROS_DOMAIN_ID, RMW_IMPLEMENTATION and discovery range.
-
-``panto study`` is, for now, an alias of ``smoke``; the full pantograph study replaces it.
 """
 
 import argparse
@@ -19,11 +17,9 @@ DEFAULT_TIMEOUT = 30.0  # [s]
 
 
 def register(subparsers):
-    """Add the ``smoke`` command (and its placeholder alias ``study``)."""
+    """Add the ``smoke`` command."""
     for name, text in (
-            ('smoke', 'publish a PantographState in one process, receive it in another'),
-            # Placeholder: the full pantograph study replaces this alias in a later issue.
-            ('study', 'main job of the project (for now: the smoke demo)')):
+            ('smoke', 'publish a PantographState in one process, receive it in another'),):
         parser = subparsers.add_parser(name, help=text, description=__doc__.split('\n\n')[0],
                                        formatter_class=argparse.RawDescriptionHelpFormatter)
         parser.add_argument('--timeout', type=float, default=DEFAULT_TIMEOUT,

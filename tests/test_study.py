@@ -1,0 +1,40 @@
+"""The main job (README's run command): `panto study` end to end, checked against the
+offline integrator and independent readers of its files."""
+
+import os
+import subprocess
+import sys
+
+import numpy as np
+
+from panto_sim.feedforward_file import read_feedforward
+from panto_sim.integrator import simulate
+from panto_sim.mcap_read import open_run
+from panto_sim.params import load_parameters
+
+
+def test_study_runs_the_paper_study_end_to_end(tmp_path):
+    out = tmp_path / 'study'
+    result = subprocess.run([sys.executable, '-m', 'panto_sim.cli', 'study', '--out', str(out)],
+                            capture_output=True, text=True, timeout=600)
+    assert result.returncode == 0, result.stdout + result.stderr
+    assert f'output folder: {out}' in result.stdout
+    for name in ('uncontrolled.mcap', 'controlled.mcap', 'uncontrolled.rrd', 'controlled.rrd',
+                 'comparison.rrd', 'report.txt', 'study_force.png', 'study_histogram.png'):
+        assert (out / name).stat().st_size > 0, name
+    params = load_parameters()
+    from panto_control.feedforward_node import reference_feedforward_file
+    u = read_feedforward(reference_feedforward_file()).u[:params.steps]
+    expected = {'uncontrolled': simulate(params).contact_force,
+                'controlled': simulate(params, u=u).contact_force}
+    for name, offline in expected.items():
+        recorded = open_run(str(out / f'{name}.mcap')).contact_force()['force']
+        assert np.abs(np.asarray(recorded) - offline).max() <= 1e-6
+    reduction = 1 - expected['controlled'].std() / expected['uncontrolled'].std()
+    report = (out / 'report.txt').read_text()
+    assert f'{100 * reduction:.3f}' in report           # the printed lambda_F is the truth
+    assert '82.064' in report                           # next to the paper's value
+    verify = subprocess.run(['rerun', 'rrd', 'verify', str(out / 'comparison.rrd')],
+                            capture_output=True, text=True, timeout=120)
+    assert verify.returncode == 0, verify.stdout + verify.stderr
+    assert os.path.isdir(out / 'logs')
