@@ -2,17 +2,20 @@
 
 | topic                | reliability | history         | durability      | why                    |
 |----------------------|-------------|-----------------|-----------------|------------------------|
-| /pantograph/state    | reliable    | keep last 1000  | volatile        | no sample lost at 1 kHz|
-| /contact_force       | reliable    | keep last 1000  | volatile        | controllers see every F|
-| /pantograph/command  | reliable    | keep last 1000  | volatile        | every u reaches plant  |
-| /catenary/support    | reliable    | keep last 1000  | volatile        | every step has a sample|
+| /pantograph/state    | reliable    | keep last 5000  | volatile        | no sample lost at 1 kHz|
+| /contact_force       | reliable    | keep last 5000  | volatile        | controllers see every F|
+| /pantograph/command  | reliable    | keep last 5000  | volatile        | every u reaches plant  |
+| /catenary/support    | reliable    | keep last 5000  | volatile        | every step has a sample|
 | /clock               | reliable    | keep last 100   | volatile        | drives sim-time peers  |
 |  (peers' tick input) | reliable    | keep last 1     | volatile        | only the newest tick   |
 | /diagnostics         | reliable    | keep last 10    | volatile        | 1 Hz status            |
 | /pantograph/run_info | reliable    | keep last 1     | transient local | late joiners get it    |
 
-A depth of 1000 holds one second of data at 1 kHz, so a subscriber that stalls for up to a
-second loses nothing; reliable publishers also serve best-effort subscribers.
+A depth of 5000 holds five seconds of data at 1 kHz: a subscriber that stalls for up to five
+seconds loses nothing, and a sample lost by the transport is still in the writer's history
+when the next heartbeat (Fast DDS default period 3 s) asks for its repair. Reliable
+publishers also serve best-effort subscribers. KEEP_ALL is not used: a dead but still
+matched subscriber would then block the simulator's publish calls.
 """
 
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -25,7 +28,7 @@ CLOCK_TOPIC = '/clock'
 DIAGNOSTICS_TOPIC = '/diagnostics'
 RUN_INFO_TOPIC = '/pantograph/run_info'
 
-STREAM_DEPTH = 1000
+STREAM_DEPTH = 5000
 
 STREAM_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=STREAM_DEPTH,
                         reliability=ReliabilityPolicy.RELIABLE,
