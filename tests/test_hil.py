@@ -41,7 +41,7 @@ def test_lockstep_uncontrolled_reproduces_offline_run(spawn, tmp_path):
 
 
 def reference_feedforward_path():
-    from panto_control.feedforward_node import reference_feedforward_file
+    from panto_sim.feedforward_file import reference_feedforward_file
     return reference_feedforward_file()
 
 

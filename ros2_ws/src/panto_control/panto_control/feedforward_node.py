@@ -11,28 +11,16 @@ dt/horizon do not fit the simulator's ``dt`` and ``duration``.
 from __future__ import annotations
 
 import sys
-import os
-
 from panto_msgs.msg import ActuatorCommand
 from rosgraph_msgs.msg import Clock
 from rclpy.node import Node
 
-from panto_sim.feedforward_file import read_feedforward
-from panto_sim.hil_core import stamp_of_step, step_of_stamp
+from panto_sim.feedforward_file import read_feedforward, reference_feedforward_file
+from panto_sim.hil_core import TickFollower, stamp_of_step
 from panto_sim.node_main import run_node
 from panto_sim.params import PantographParameters
 from panto_sim.qos import CLOCK_TICK_QOS, CLOCK_TOPIC, COMMAND_TOPIC, STREAM_QOS
 from panto_sim.ros_params import check_unknown, declare, declare_model_parameters
-
-
-def reference_feedforward_file() -> str:
-    """The shipped reference feedforward (installed share dir, else the source tree)."""
-    try:
-        from ament_index_python.packages import get_package_share_directory
-        share = get_package_share_directory('panto_control')
-    except Exception:  # noqa: BLE001 - not installed: the source tree
-        share = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-    return os.path.join(share, 'config', 'feedforward_reference.csv')
 
 
 class FeedforwardNode(Node):
@@ -52,33 +40,26 @@ class FeedforwardNode(Node):
         self.feedforward.check_fits(grid.dt, grid.duration)
         self.dt = grid.dt
         self.steps = grid.steps
-        self.next_step = 0
-        self.published = 0
+        self.follower = TickFollower(self.dt, self.steps, self.lookahead)
         self.pub = self.create_publisher(ActuatorCommand, COMMAND_TOPIC, STREAM_QOS)
         self.create_subscription(Clock, CLOCK_TOPIC, self._on_clock, CLOCK_TICK_QOS)
         self.get_logger().info(f'feedforward {self.path}: {self.feedforward.steps} steps of '
                                f'{self.feedforward.dt:g} s')
 
     def _on_clock(self, msg: Clock):
-        k = step_of_stamp(msg.clock.sec * 1_000_000_000 + msg.clock.nanosec, self.dt)
-        if k < self.next_step - self.lookahead - 1:      # the clock went back: a new run
-            self.next_step = k
-        last = min(k + self.lookahead, self.steps - 1)
-        while self.next_step <= last:
+        for k in self.follower.steps_for_tick(msg.clock.sec * 1_000_000_000
+                                              + msg.clock.nanosec):
             command = ActuatorCommand()
-            command.header.stamp.sec, command.header.stamp.nanosec = stamp_of_step(
-                self.next_step, self.dt)
-            command.step = self.next_step
-            command.force = self.feedforward.value_at_step(self.next_step)
+            command.header.stamp.sec, command.header.stamp.nanosec = stamp_of_step(k, self.dt)
+            command.step = k
+            command.force = self.feedforward.value_at_step(k)
             self.pub.publish(command)
-            self.next_step += 1
-            self.published += 1
 
 
 def main(args=None):
     run_node(FeedforwardNode, 'feedforward', args=args,
-             on_exit=lambda node: print(
-                 f'[feedforward] published {node.published} commands', file=sys.stderr))
+             on_exit=lambda node: print(f'[feedforward] published {node.follower.published} '
+                                        'commands', file=sys.stderr))
 
 
 if __name__ == '__main__':

@@ -46,6 +46,9 @@ from dataclasses import dataclass, field, fields
 
 import numpy as np
 
+from panto_sim.feedforward_file import reference_feedforward_file
+from panto_sim.params import package_share
+
 from .optimizer import OptimizerSettings, SettingsError
 
 #: Number of states of the pantograph, z = [theta1, theta2, theta3, x, their rates] (eq. 86).
@@ -281,23 +284,14 @@ _SECTIONS = {
 }
 
 
-def package_share() -> str:
-    """The panto_control share directory: installed (ament index) or the source tree."""
-    try:
-        from ament_index_python.packages import get_package_share_directory
-        return get_package_share_directory('panto_control')
-    except Exception:  # noqa: BLE001 - not installed: use the source tree
-        return os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-
-
 def default_config_file() -> str:
     """Path of ``panto_control/config/feedforward.yaml``."""
-    return os.path.join(package_share(), 'config', 'feedforward.yaml')
+    return os.path.join(package_share('panto_control'), 'config', 'feedforward.yaml')
 
 
 def default_reference_file() -> str:
     """Path of the shipped reference feedforward ``config/feedforward_reference.csv``."""
-    return os.path.join(package_share(), 'config', 'feedforward_reference.csv')
+    return reference_feedforward_file()
 
 
 def load_config(path: str | None = None, **overrides) -> FeedforwardConfig:
@@ -439,13 +433,9 @@ class PantographOCP:
         if not with_jac:
             status, k = self._kernels.simulate_loop(*args, self.projection, self._Z,
                                                     self._F, self._viol)
-        elif self.projection:
-            status, k = self._kernels.simulate_sensitivities(*args, self._Z, self._F,
-                                                             self._dF, self._Jz, self._Ju)
         else:
-            from .sweeps import node_sweep
-            status, k = node_sweep(*args, False, self._Z, self._F, self._dF, self._Jz,
-                                   self._Ju)
+            status, k = self._kernels.simulate_sensitivities(
+                *args, self.projection, self._Z, self._F, self._dF, self._Jz, self._Ju)
         return status, k, 0.0
 
     def _total(self, u, running) -> float:

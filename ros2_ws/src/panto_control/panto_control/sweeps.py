@@ -1,11 +1,9 @@
-"""Compiled forward sweeps for the variants of the discrete problem.
+"""Compiled forward sweep for the RK4-stage quadrature variant of the discrete problem.
 
-:func:`node_sweep` is :func:`panto_sim.kernels.simulate_sensitivities` with the projection
-made optional (``problem.projection: false`` reproduces a plain-RK4 transcription, as used by
-the independent multiple-shooting solve).
-
-The running cost can also be integrated by the *same* RK4 scheme as the state (the cost integral
-as an extra, unprojected state c_dot = g(z, u, F), the usual multiple-shooting formulation):
+(The node sweeps, with or without the projection, are
+:func:`panto_sim.kernels.simulate_sensitivities`.) The running cost can also be integrated
+by the *same* RK4 scheme as the state (the cost integral as an extra, unprojected state
+c_dot = g(z, u, F), the usual multiple-shooting formulation):
 
     c_{k+1} - c_k = dt/6 (g(y1) + 2 g(y2) + 2 g(y3) + g(y4))
     y1 = z_k, y2 = z_k + dt/2 k1, y3 = z_k + dt/2 k2, y4 = z_k + dt k3       (RK4 stages)
@@ -29,7 +27,7 @@ _state_function_jacobian = kernels.state_function_jacobian
 _project = kernels.project
 _projection_jacobian = kernels.projection_jacobian
 _contact_force = kernels.contact_force
-_contact_force_gradient = kernels._contact_force_gradient   # noqa: SLF001 - compiled helper
+_contact_force_gradient = kernels.contact_force_gradient
 
 
 @_jit
@@ -48,40 +46,6 @@ def _stage_g(P, y, s, sd, Qz, zr, QF, Fr, with_grad, dg):
         for i in range(8):
             dg[i] = Qz[i] * (y[i] - zr[i]) + QF * e * dg[i]
     return val
-
-
-@_jit
-def node_sweep(P, z0, u, s_stage, sd_stage, dt, dep, ind, projection, Z, F, dF, Jz, Ju):
-    """Forward sweep with node forces and exact step Jacobians; projection optional.
-
-    Same outputs as :func:`panto_sim.kernels.simulate_sensitivities`: Z (N+1, 8), F (N+1,),
-    dF/dz (N+1, 8), Jz (N, 8, 8), Ju (N, 8). Returns (status, step).
-    """
-    n = u.shape[0]
-    dFs = np.empty(2)
-    Phi_z = np.empty((8, 8))
-    Phi_u = np.empty(8)
-    Pz = np.empty((8, 8))
-    for i in range(8):
-        Z[0, i] = z0[i]
-    for k in range(n):
-        F[k] = _contact_force(P, Z[k], s_stage[k, 0], sd_stage[k, 0])
-        _contact_force_gradient(P, Z[k], s_stage[k, 0], sd_stage[k, 0], dF[k], dFs)
-        status = kernels.rk4_step(P, Z[k], u[k], s_stage[k], sd_stage[k], dt, dep, ind,
-                                  projection, Z[k + 1])
-        if status != kernels.STATUS_OK:
-            return status, k
-        kernels.rk4_step_jacobian(P, Z[k], u[k], s_stage[k], sd_stage[k], dt, Phi_z, Phi_u)
-        if projection:
-            _projection_jacobian(P, Z[k + 1], dep, ind, Pz)
-            Jz[k] = Pz @ Phi_z
-            Ju[k] = Pz @ Phi_u
-        else:
-            Jz[k] = Phi_z
-            Ju[k] = Phi_u
-    F[n] = _contact_force(P, Z[n], s_stage[n - 1, 2], sd_stage[n - 1, 2])
-    _contact_force_gradient(P, Z[n], s_stage[n - 1, 2], sd_stage[n - 1, 2], dF[n], dFs)
-    return kernels.STATUS_OK, n
 
 
 @_jit
@@ -200,7 +164,7 @@ def stage_sweep(P, z0, u, s_stage, sd_stage, dt, dep, ind, projection, Qz, zr, Q
         out = Z[k + 1]
         for i in range(8):
             out[i] = z[i] + dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
-        if not ok or not kernels._finite(out):                   # noqa: SLF001
+        if not ok or not kernels.finite(out):                   # noqa: SLF001
             return kernels.STATUS_NONFINITE, k, running
         if projection:
             status = _project(P, out, dep, ind)

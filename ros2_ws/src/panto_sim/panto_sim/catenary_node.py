@@ -14,7 +14,7 @@ from panto_msgs.msg import CatenaryState
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 
-from .hil_core import stamp_of_step, step_of_stamp
+from .hil_core import TickFollower, stamp_of_step
 from .model import support_motion
 from .node_main import run_node
 from .params import PantographParameters
@@ -36,8 +36,7 @@ class CatenaryNode(Node):
         check_unknown(self, ('lookahead',))
         self.dt = self.params.dt
         self.steps = self.params.steps
-        self.next_step = 0
-        self.published = 0
+        self.follower = TickFollower(self.dt, self.steps, self.lookahead)
         self.pub = self.create_publisher(CatenaryState, SUPPORT_TOPIC, STREAM_QOS)
         self.create_subscription(Clock, CLOCK_TOPIC, self._on_clock, CLOCK_TICK_QOS)
         self.get_logger().info(
@@ -59,20 +58,15 @@ class CatenaryNode(Node):
         return msg
 
     def _on_clock(self, msg: Clock):
-        k = step_of_stamp(msg.clock.sec * 1_000_000_000 + msg.clock.nanosec, self.dt)
-        if k < self.next_step - self.lookahead - 1:      # the clock went back: a new run
-            self.next_step = k
-        last = min(k + self.lookahead, self.steps - 1)
-        while self.next_step <= last:
-            self.pub.publish(self.sample(self.next_step))
-            self.next_step += 1
-            self.published += 1
+        for k in self.follower.steps_for_tick(msg.clock.sec * 1_000_000_000
+                                              + msg.clock.nanosec):
+            self.pub.publish(self.sample(k))
 
 
 def main(args=None):
     run_node(CatenaryNode, 'catenary', args=args,
-             on_exit=lambda node: print(
-                 f'[catenary] published {node.published} support samples', file=sys.stderr))
+             on_exit=lambda node: print(f'[catenary] published {node.follower.published} '
+                                        'support samples', file=sys.stderr))
 
 
 if __name__ == '__main__':

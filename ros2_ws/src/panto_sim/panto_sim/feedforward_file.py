@@ -18,14 +18,22 @@ from __future__ import annotations
 
 import json
 import math
+import os
 from dataclasses import dataclass, field
 
 import numpy as np
+
+from .params import package_share
 
 MAGIC = '# panto-feedforward '
 FORMAT_VERSION = 1
 #: Relative tolerance on the uniformity of the time grid and on dt comparisons.
 GRID_RTOL = 1e-9
+
+
+def reference_feedforward_file() -> str:
+    """The shipped reference feedforward: panto_control/config/feedforward_reference.csv."""
+    return os.path.join(package_share('panto_control'), 'config', 'feedforward_reference.csv')
 
 
 class FeedforwardFileError(ValueError):

@@ -43,6 +43,28 @@ def stamp_of_step(step: int, dt: float) -> tuple:
     return total // 1_000_000_000, total % 1_000_000_000
 
 
+class TickFollower:
+    """The steps a clock-driven peer (catenary, feedforward) publishes on a ``/clock`` tick.
+
+    On the tick of step k: every step not yet published up to min(k + lookahead, steps - 1).
+    A tick far behind the published ones means the clock restarted (a new run).
+    """
+
+    def __init__(self, dt: float, steps: int, lookahead: int):
+        self.dt, self.steps, self.lookahead = dt, steps, lookahead
+        self.next_step = 0
+        self.published = 0
+
+    def steps_for_tick(self, stamp_ns: int) -> range:
+        k = step_of_stamp(stamp_ns, self.dt)
+        if k < self.next_step - self.lookahead - 1:
+            self.next_step = k
+        due = range(self.next_step, min(k + self.lookahead, self.steps - 1) + 1)
+        self.next_step = max(self.next_step, due.stop)
+        self.published += len(due)
+        return due
+
+
 class StepBuffer:
     """Values keyed by integration step, bounded to ``capacity`` entries.
 

@@ -254,6 +254,16 @@ def contact_force(P, z, s, sd):
     return _contact_force(P, z, s, sd)
 
 
+@_jit
+def contact_force_gradient(P, z, s, sd, dF, dFs):
+    """dF/dz (8,) and dF/d(s, s_dot) (2,) of eq. (88), filled in place."""
+    _contact_force_gradient(P, z, s, sd, dF, dFs)
+
+
+#: Public name of the finiteness check used after every step.
+finite = _finite
+
+
 # ---------------------------------------------------------------------------- sensitivities
 @_jit
 def state_function_jacobian(P, z, u, s, sd, Nz, Nu):
@@ -389,12 +399,14 @@ def rk4_step_jacobian(P, z, u, s3, sd3, dt, Jz, Ju):
 
 
 @_jit
-def simulate_sensitivities(P, z0, u, s_stage, sd_stage, dt, dep, ind, Z, F, dF, Jz, Ju):
+def simulate_sensitivities(P, z0, u, s_stage, sd_stage, dt, dep, ind, projection, Z, F, dF,
+                           Jz, Ju):
     """Forward sweep of the discrete optimal control problem.
 
     Fills the trajectory Z (N+1, 8), the contact force F (N+1,), its gradient dF/dz
-    (N+1, 8), and the exact Jacobians of each projected step z_{k+1} = P(Phi(z_k, u_k)):
-    Jz (N, 8, 8) and Ju (N, 8). Returns (status, step).
+    (N+1, 8), and the exact Jacobians of each step z_{k+1} = P(Phi(z_k, u_k)) (P the
+    projection, or the identity with ``projection`` False): Jz (N, 8, 8) and Ju (N, 8).
+    Returns (status, step).
     """
     n = u.shape[0]
     dFs = np.empty(2)
@@ -406,14 +418,18 @@ def simulate_sensitivities(P, z0, u, s_stage, sd_stage, dt, dep, ind, Z, F, dF, 
     for k in range(n):
         F[k] = _contact_force(P, Z[k], s_stage[k, 0], sd_stage[k, 0])
         _contact_force_gradient(P, Z[k], s_stage[k, 0], sd_stage[k, 0], dF[k], dFs)
-        status = rk4_step(P, Z[k], u[k], s_stage[k], sd_stage[k], dt, dep, ind, True,
+        status = rk4_step(P, Z[k], u[k], s_stage[k], sd_stage[k], dt, dep, ind, projection,
                           Z[k + 1])
         if status != STATUS_OK:
             return status, k
         rk4_step_jacobian(P, Z[k], u[k], s_stage[k], sd_stage[k], dt, Phi_z, Phi_u)
-        projection_jacobian(P, Z[k + 1], dep, ind, Pz)
-        Jz[k] = Pz @ Phi_z
-        Ju[k] = Pz @ Phi_u
+        if projection:
+            projection_jacobian(P, Z[k + 1], dep, ind, Pz)
+            Jz[k] = Pz @ Phi_z
+            Ju[k] = Pz @ Phi_u
+        else:
+            Jz[k] = Phi_z
+            Ju[k] = Phi_u
     F[n] = _contact_force(P, Z[n], s_stage[n - 1, 2], sd_stage[n - 1, 2])
     _contact_force_gradient(P, Z[n], s_stage[n - 1, 2], sd_stage[n - 1, 2], dF[n], dFs)
     return STATUS_OK, n

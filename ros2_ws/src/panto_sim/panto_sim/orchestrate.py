@@ -119,7 +119,7 @@ def feedforward_path(cfg: RunConfig) -> str:
     """The feedforward file of a run: the given one or the shipped reference."""
     if cfg.feedforward_file:
         return os.path.abspath(cfg.feedforward_file)
-    from panto_control.feedforward_node import reference_feedforward_file
+    from panto_sim.feedforward_file import reference_feedforward_file
     return reference_feedforward_file()
 
 

@@ -188,13 +188,14 @@ def loop_residual(p: PantographParameters, q) -> np.ndarray:
     ])
 
 
-def package_share() -> str:
-    """The panto_sim share directory: installed (ament index) or the source tree."""
+def package_share(package: str = 'panto_sim') -> str:
+    """A panto package's share directory: installed (ament index) or its source tree."""
     try:
         from ament_index_python.packages import get_package_share_directory
-        return get_package_share_directory('panto_sim')
+        return get_package_share_directory(package)
     except Exception:  # noqa: BLE001 - not installed: use the source tree
-        return os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+        source = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+        return os.path.join(source, package)
 
 
 def default_parameter_file() -> str:
