@@ -1,8 +1,9 @@
 """Shared fixtures of panto's test suite.
 
 The suite runs inside panto's environment (``./scripts/test`` sets it up, or
-``source scripts/env.sh``).  ROS tests use an isolated domain: ``scripts/test`` picks a random
-``ROS_DOMAIN_ID`` in 100-200 per run with localhost-only discovery; when pytest is started
+``source scripts/env.sh``).  ROS tests use an isolated domain: unless ``ROS_DOMAIN_ID`` is
+set, a free one in 1-101 is taken and locked for the session (the same allocator as
+``panto run``), with localhost-only discovery; when pytest is started
 another way without ``ROS_DOMAIN_ID``, one is picked here.
 
 Fixtures for ROS tests:
@@ -16,7 +17,6 @@ Fixtures for ROS tests:
 """
 
 import os
-import random
 import signal
 import subprocess
 import sys
@@ -27,12 +27,18 @@ REPO_ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 WS_INSTALL = os.path.join(REPO_ROOT, 'ros2_ws', 'install')
 
 
+_DOMAIN_LOCKS = []
+
+
 def pytest_configure(config):
     if 'PANTO_ROOT' not in os.environ:
         pytest.exit('the tests run inside panto\'s environment: use ./scripts/test [pytest args]'
                     ' or `source scripts/env.sh` first', returncode=4)
     if not os.environ.get('ROS_DOMAIN_ID'):
-        os.environ['ROS_DOMAIN_ID'] = str(random.randint(100, 200))
+        from panto_sim.orchestrate import allocate_domain
+        domain, lock = allocate_domain()
+        _DOMAIN_LOCKS.append(lock)              # held (open) for the whole session
+        os.environ['ROS_DOMAIN_ID'] = str(domain)
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     os.environ.setdefault('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp')
 

@@ -29,6 +29,7 @@ def test_lockstep_uncontrolled_reproduces_offline_run(spawn, tmp_path):
     assert sorted(forces) == list(range(501))        # every step, once
     online = np.array([forces[k] for k in range(501)])
     assert np.abs(online - offline.contact_force).max() <= 1e-6
+    assert np.array_equal(online, offline.contact_force)      # in fact bit for bit
     states = {m.step: m for m in listener.messages['/pantograph/state']}
     assert len(states) == 501
     z_online = np.array([[states[k].theta1, states[k].theta2, states[k].theta3, states[k].x]
@@ -38,6 +39,32 @@ def test_lockstep_uncontrolled_reproduces_offline_run(spawn, tmp_path):
               for m in listener.messages['/contact_force']]
     assert np.allclose(np.diff(stamps), params.dt, atol=1e-9)
     assert listener.messages['/diagnostics'], 'no diagnostics published'
+
+
+def test_lockstep_runs_are_bit_identical_run_after_run(spawn, tmp_path):
+    """Lockstep is deterministic: two runs with a controller give identical bits."""
+    params = load_parameters().replace(duration=2.0)
+    path = os.path.join(tmp_path, 'ff.csv')
+    t = params.dt * np.arange(params.steps)
+    Feedforward(dt=params.dt, u=30.0 * np.cos(2 * np.pi * 2.0 * t)).write(path)
+    runs = []
+    for attempt in range(2):
+        listener = Listener(TOPICS)
+        try:
+            logdir = tmp_path / f'run{attempt}'
+            logdir.mkdir()
+            simulator, _, logs = start_run(spawn, logdir, params.dt, params.duration,
+                                           controller='feedforward', feedforward=path)
+            finish(simulator, logs)
+            assert listener.wait_for(
+                lambda: len(listener.messages['/pantograph/state']) >= params.steps + 1, 10)
+        finally:
+            listener.close()
+        states = sorted(listener.messages['/pantograph/state'], key=lambda m: m.step)
+        runs.append(np.array([[m.theta1, m.theta2, m.theta3, m.x, m.theta1_dot, m.theta2_dot,
+                               m.theta3_dot, m.x_dot, m.contact_force, m.u] for m in states]))
+    assert runs[0].shape == (params.steps + 1, 10)
+    assert np.array_equal(runs[0], runs[1])
 
 
 def reference_feedforward_path():
@@ -138,8 +165,9 @@ def test_realtime_mode_keeps_the_step_count(spawn, tmp_path):
     values = {kv.key: kv.value for kv in final.values}
     assert values['mode'] == 'realtime'
     assert int(values['step']) == 5000
-    assert 'deadline_misses' in values and int(values['deadline_misses']) >= 0
-    assert 'run complete' in text and 'deadline misses' in text
+    # the diagnostics and the end-of-run report count the same deadline misses
+    assert f'deadline misses {int(values["deadline_misses"])} ' in text
+    assert float(values['max_lateness_ms']) >= float(values['last_lateness_ms']) >= -1.0
 
 
 def one_error_line(text):

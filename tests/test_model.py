@@ -177,6 +177,25 @@ def test_projection_keeps_constraints_and_drift_without_it(params):
     assert free.constraint_pos[-1] > 10 * free.constraint_pos[10]
 
 
+def test_ill_conditioned_partition_is_rechosen(params, model):
+    """Dependent (theta1, theta3) are nearly parallel here (|sin| = 0.12): the projection
+    switches to the best-conditioned pair and still lands on f = 0 with A q_dot = 0."""
+    P = kernels.parameter_vector(params)
+    z = np.concatenate([params.q0, [0.0, 0.0, 0.3, 0.1]])
+    z[2] += 1e-3                                       # off the manifold
+    dep, ind = np.array([0, 2]), np.array([1, 3])
+    assert abs(math.sin(z[0] - z[2])) < kernels.REPARTITION_SINE
+    assert kernels.project(P, z, dep, ind) == kernels.STATUS_OK
+    assert sorted(dep) == [0, 1] and list(ind) == [2, 3]
+    assert z[2] == params.q0[2] + 1e-3                 # the new independent angle is kept
+    assert np.abs(model.constraint(z[:4])).max() < 1e-12
+    assert np.abs(model.constraint_jacobian(z[:4]) @ z[4:]).max() < 1e-12
+    # a well-conditioned partition is left alone
+    dep2, ind2 = np.array([1, 2]), np.array([0, 3])
+    assert kernels.project(P, z.copy(), dep2, ind2) == kernels.STATUS_OK
+    assert list(dep2) == [1, 2]
+
+
 def test_energy_is_conserved_in_the_conservative_case(params):
     """All r = 0, S1 = S2 = 0, u = 0, perturbed initial state: T + V constant to 1e-6."""
     p = params.replace(r1=0.0, r2=0.0, r3=0.0, S1=0.0, S2=0.0, theta3_dot_0=0.05,

@@ -16,8 +16,11 @@ from panto_control.optimizer import OptimizerSettings, SpectralPreconditioner, m
 from panto_sim.feedforward_file import read_feedforward
 from panto_sim.params import load_parameters
 
-#: Independent multiple-shooting IPOPT optimum (same RK4 at dt = 0.02 s, no projection).
+#: Independent multiple-shooting IPOPT optimum (same RK4 at dt = 0.02 s, no projection, left
+#: rectangle rule on the running cost - the transcription it reproduces, see ocp.py).
 J_IPOPT = 3927.0
+#: Optimum of the default (projected, trapezoid) problem at dt = 0.02 s, T = 10 s.
+J_DEFAULT = 3821.8666
 
 
 @pytest.fixture(scope='module')
@@ -37,9 +40,9 @@ def central_differences(cost, u, h):
 
 # ---------------------------------------------------------------------------- gradient
 @pytest.mark.parametrize('seed', [0, 1, 2])
-@pytest.mark.parametrize('variant', [dict(), dict(quadrature='trapezoid'),
+@pytest.mark.parametrize('variant', [dict(quadrature='left'), dict(),
                                      dict(quadrature='rk4'), dict(projection=False)],
-                         ids=['left', 'trapezoid', 'rk4', 'no-projection'])
+                         ids=['left', 'trapezoid-default', 'rk4', 'no-projection'])
 def test_adjoint_gradient_matches_central_differences(params, seed, variant):
     """Reference problem at a 0.5 s horizon, random u: |G - G_fd| / |G| <= 1e-6."""
     problem = PantographOCP(params, load_config(horizon=0.5, **variant))
@@ -231,6 +234,50 @@ def test_cost_decreases_monotonically(params):
     assert history[-1] < 0.05 * history[0]
 
 
+class FailingLineSearch:
+    """The LQ problem whose ``cost`` (the line search's function) returns inf once
+    ``fail_after`` gradients have been evaluated: every later line search fails."""
+
+    def __init__(self, fail_after):
+        self.inner = lq_problem('trapezoid')
+        self.fail_after = fail_after
+        self.gradients = 0
+
+    @property
+    def size(self):
+        return self.inner.N
+
+    def cost(self, u):
+        return math.inf if self.gradients >= self.fail_after else self.inner.cost(u)
+
+    def cost_and_gradient(self, u):
+        self.gradients += 1
+        return self.inner.cost_and_gradient(u)
+
+
+@pytest.mark.parametrize('fail_after', [1, 2])
+def test_failed_line_search_is_not_convergence(fail_after):
+    """A line search failure stops the run with converged False, even after an earlier
+    iteration passed the relative-decrease test (once, fewer than ``patience`` times)."""
+    problem = FailingLineSearch(fail_after)
+    # ftol huge: every accepted step counts as a small decrease; patience 3 is not reached.
+    settings = OptimizerSettings(ftol=1e6, patience=3, gtol=0.0, precondition=False)
+    result = minimize(problem, np.zeros(problem.size), settings)
+    assert result.iterations == fail_after - 1
+    assert not result.converged
+    assert 'line search failed' in result.message and 'not converged' in result.message
+    assert np.all(np.diff(result.cost_history()) <= 0.0)
+
+
+def test_relative_decrease_needs_patience_iterations():
+    """The same problem without failures: the ftol test converges after `patience` steps."""
+    problem = FailingLineSearch(fail_after=10 ** 9)
+    settings = OptimizerSettings(ftol=1e6, patience=3, gtol=0.0, precondition=False)
+    result = minimize(problem, np.zeros(problem.size), settings)
+    assert result.converged and result.iterations == 3
+    assert 'consecutive' in result.message
+
+
 # ---------------------------------------------------------------------------- config
 @pytest.mark.parametrize('text, fragment', [
     ('cost: {Q_u: 0}', 'Q_u'),
@@ -262,7 +309,7 @@ def test_default_config_is_the_paper():
     assert (cfg.Q_u, cfg.Q_F, cfg.F_ref, cfg.u_ref) == (0.01, 100.0, -30.0, 0.0)
     assert cfg.z_ref == (0.0,) * 8
     assert (cfg.horizon, cfg.dt, cfg.steps, cfg.u_initial) == (10.0, 0.02, 500, 0.0)
-    assert cfg.quadrature == 'left' and cfg.projection
+    assert cfg.quadrature == 'trapezoid' and cfg.projection
 
 
 # ---------------------------------------------------------------------------- CLI
@@ -306,19 +353,45 @@ def test_reference_result_meets_targets(params):
     res = design.result
     assert res.converged, res.message
     assert np.all(np.diff(res.cost_history()) <= 0.0)
-    # Our (projected) problem: at least as good as the independent optimum, and converged to
-    # its own optimum J* = 3819.3597 (a tight solve, gtol 1e-9, agrees to 1e-6).
+    # Our (projected, trapezoid) problem: at least as good as the independent optimum, and at
+    # its own optimum J* = 3821.8666 (a tight solve, gtol 1e-9, which stops on the round-off
+    # floor at |G| ~ 1e-4, agrees to 1e-7).
     assert res.cost <= J_IPOPT * 1.005
-    assert res.cost == pytest.approx(3819.3597, rel=1e-6)
-    assert design.std_reduction >= 0.95
+    assert res.cost == pytest.approx(J_DEFAULT, rel=1e-6)
+    assert design.std_reduction >= 0.99
     assert design.mean_change > 0.0                    # mean moves toward F~ = -30 N
 
 
 @pytest.mark.slow
+def test_reference_has_no_end_artifact(params):
+    """The final node F_N is penalized (trapezoid weight 1/2), so it is not an outlier.
+
+    With the left rule F_N was free: F_N = -45.6 N, std 0.707 N vs 0.098 N without the last
+    node. F_0 is fixed by z0 (no control acts on it), so it is left out of the maximum.
+    """
+    design = optimize_feedforward(params, load_config())
+    _, F = design.problem.simulate(design.result.u)
+    deviation = np.abs(F - design.problem.config.F_ref)
+    assert deviation[-1] <= 1.0
+    assert deviation[-1] <= 1.5 * np.max(deviation[1:-1])
+    assert F[:-1].std() >= 0.9 * F.std()
+    assert F.std() <= 0.15
+
+
+@pytest.mark.slow
 def test_reproduces_independent_direct_solve(params):
-    """Without the projection the transcription is the IPOPT one: J* = 3927 within 0.5 %."""
-    design = optimize_feedforward(params, load_config(projection=False))
-    assert design.result.converged
+    """Without the projection and with the left rectangle rule the transcription is the IPOPT
+    one: J* = 3927 within 0.5 % (3926.88). The left rule is kept here, not the default
+    trapezoid, because it is the quadrature that reproduces IPOPT's optimum (the unprojected
+    trapezoid problem gives 3928.59).
+
+    gtol 5e-5 instead of the default 1e-5: without the projection the line search reaches
+    the round-off floor of the cost at |G| ~ 2.4e-3 = 1.7e-5 |G^0| (before the fix of the
+    converged flag that ended as a false "converged"); at gtol 5e-5 the run converges at
+    |G| = 2.0e-3 (iteration 38) with the same J to 1e-9."""
+    design = optimize_feedforward(params, load_config(projection=False, quadrature='left',
+                                                      gtol=5e-5))
+    assert design.result.converged, design.result.message
     assert design.result.cost == pytest.approx(J_IPOPT, rel=0.005)
     assert design.std_reduction >= 0.95
 
@@ -347,6 +420,8 @@ def test_shipped_reference_is_reproducible(params, tmp_path):
     assert fresh.dt == shipped.dt and fresh.steps == shipped.steps == 500
     assert shipped.metadata['parameters_digest'] == params.digest()
     assert shipped.metadata['converged']
+    assert shipped.metadata['weights']['quadrature'] == load_config().quadrature
+    assert shipped.metadata['final_cost'] == pytest.approx(J_DEFAULT, rel=1e-6)
     assert np.max(np.abs(fresh.u - shipped.u)) <= 0.05
     assert fresh.metadata['final_cost'] == pytest.approx(shipped.metadata['final_cost'],
                                                          rel=1e-7)

@@ -167,11 +167,15 @@ def test_numerical_failure_stops_with_step_time_and_cause(spawn, tmp_path):
     assert 0 < len(steps) < 100                 # it stopped early
 
 
+def ramp(k):
+    """The test feedforward: u_k = 20 + k/1000 N, so every step's command is distinct."""
+    return 20.0 + k / 1000.0
+
+
 @pytest.fixture
 def feedforward_1ms(tmp_path):
-    t = 0.001 * np.arange(5000)
     path = tmp_path / 'ff_1ms.csv'
-    Feedforward(dt=0.001, u=20.0 + 0.0 * t).write(str(path))
+    Feedforward(dt=0.001, u=ramp(np.arange(5000))).write(str(path))
     return str(path)
 
 
@@ -197,9 +201,13 @@ def test_controller_killed_in_lockstep(spawn, tmp_path, feedforward_1ms, policy)
         return
     assert code == 0
     assert states[-1].step == 5000                # the run completed
-    held = 20.0 if policy == 'hold' else 0.0
-    assert states[-2].u == held
-    assert {m.u for m in states[:400]} == {20.0}
+    assert all(m.u == ramp(m.step) for m in states[:400])
+    used = [m for m in states[:-1] if m.u == ramp(m.step)]
+    last_used = used[-1]                          # the last command the controller sent
+    after = states[last_used.step + 1:-1]
+    assert after, 'the controller was killed after the last step'
+    held = last_used.u if policy == 'hold' else 0.0
+    assert all(m.u == held for m in after)
 
 
 def test_controller_killed_in_realtime(spawn, tmp_path, feedforward_1ms):
@@ -216,7 +224,9 @@ def test_controller_killed_in_realtime(spawn, tmp_path, feedforward_1ms):
         listener.close()
     states = sorted(listener.messages['/pantograph/state'], key=lambda m: m.step)
     assert [m.step for m in states] == list(range(5001))
-    assert states[-1].u == 20.0                    # kept running on the last command
+    last_sent = max(m.u for m in states)           # the ramp's last value before the kill
+    assert 20.5 < last_sent < 25.0
+    assert states[-1].u == last_sent               # kept running on the last command
     final = listener.messages['/diagnostics'][-1].status[0]
     values = {kv.key: kv.value for kv in final.values}
     assert int(values['commands_missed']) > 0 and final.level == final.WARN
@@ -252,20 +262,22 @@ def test_simulator_sigint_shuts_everything_down_and_finalizes_the_recording(tmp_
     while time.monotonic() < deadline and not (log.exists() and 'first step' in log.read_text()):
         time.sleep(0.2)
     time.sleep(2.0)
-    sim_pid = subprocess.run(['pgrep', '-f', f'lib/panto_sim/simulator.*{tmp_path}'],
-                             capture_output=True, text=True).stdout.split()
-    if not sim_pid:
-        sim_pid = subprocess.run(['pgrep', '-n', '-f', 'lib/panto_sim/simulator'],
-                                 capture_output=True, text=True).stdout.split()
-    os.kill(int(sim_pid[0]), signal.SIGINT)
+    children = [int(pid) for pid in subprocess.run(
+        ['pgrep', '-P', str(proc.pid)], capture_output=True, text=True).stdout.split()]
+    names = {pid: open(f'/proc/{pid}/cmdline').read() for pid in children}
+    simulator = [pid for pid, cmd in names.items() if 'lib/panto_sim/simulator' in cmd]
+    assert len(simulator) == 1 and len(children) == 3, names     # recorder, catenary, sim
+    os.kill(simulator[0], signal.SIGINT)
     out, _ = proc.communicate(timeout=60)
+    assert proc.returncode == 0, out
     run = open_run(str(tmp_path / 'cut.mcap'))          # summary present: finalized
     steps = [m.step for m in run.decoded('/pantograph/state')]
     assert 100 < len(steps) < 30001
     assert steps == list(range(len(steps)))             # nothing lost up to the signal
     assert run.counts['/contact_force'] >= len(steps) - 1
-    remaining = subprocess.run(['pgrep', '-f', str(tmp_path)], capture_output=True, text=True)
-    assert remaining.stdout.strip() == '', out
+    for pid in children:                                 # every node has exited
+        assert not os.path.exists(f'/proc/{pid}') or \
+            open(f'/proc/{pid}/stat').read().split()[2] == 'Z', (pid, names[pid])
 
 
 def test_feedforward_file_errors_are_clear(tmp_path):
@@ -314,8 +326,10 @@ def test_sixty_second_lockstep_run_with_recorder_loses_nothing(tmp_path):
 def test_two_runs_on_different_domains_do_not_interfere(tmp_path):
     """Two lockstep runs at once, different controllers and domains, each as if alone."""
     from panto_sim.mcap_read import open_run
+    from panto_sim.orchestrate import allocate_domain
+    (domain_a, lock_a), (domain_b, lock_b) = allocate_domain(), allocate_domain()
     runs = {}
-    for name, controller, domain in (('a', 'none', 211), ('b', 'feedforward', 212)):
+    for name, controller, domain in (('a', 'none', domain_a), ('b', 'feedforward', domain_b)):
         runs[name] = subprocess.Popen(
             [sys.executable, '-m', 'panto_sim.cli', 'run', '--controller', controller,
              '--domain-id', str(domain), '--record', str(tmp_path / name), '--name', 'run'],
@@ -323,6 +337,8 @@ def test_two_runs_on_different_domains_do_not_interfere(tmp_path):
     for name, proc in runs.items():
         out, _ = proc.communicate(timeout=300)
         assert proc.returncode == 0, out
+    lock_a.close()
+    lock_b.close()
     params = load_parameters()
     ff = read_feedforward(os.path.join(
         os.path.dirname(__import__('panto_control').__file__), '..', 'config',

@@ -1,7 +1,9 @@
 # Optimal feedforward problem of the paper (eqs. 73, 89-92) and the adjoint optimizer settings.
 # Read by `scripts/panto optimize` (panto_control.ocp.load_config). Missing keys keep these
 # defaults; unknown keys are errors. Weights act on SI deviations (rad, m, rad/s, m/s, N).
-# Discrete cost: J = sum_{k=0}^{N-1} dt g(z_k, u_k, F_k) + h(z_N)  (left rectangle rule).
+# Discrete cost (trapezoid rule, the default; see panto_control/ocp.py):
+#   J = dt sum_{k=0}^{N} w_k [g_z(z_k) + g_F(F_k)] + dt sum_{k=0}^{N-1} g_u(u_k) + h(z_N),
+#   w_0 = w_N = 1/2, else 1; u is piecewise constant (no u_N), so its integral is exact.
 problem:
   horizon: 10.0       # T [s]
   dt: 0.02            # integration step = control step (u piecewise constant) [s]
@@ -16,7 +18,9 @@ cost:
   z_ref: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]                 # z~, eq. (92)
   u_ref: 0.0          # u~ [N]
   F_ref: -30.0        # F~ [N]
-  quadrature: left    # running-cost quadrature: left (rectangle), trapezoid, rk4 (RK4 stages)
+  quadrature: trapezoid  # running-cost quadrature: trapezoid (F_N penalized with weight 1/2),
+                         # left (rectangle; leaves F_N unpenalized, the optimum exploits it),
+                         # rk4 (RK4 stages)
 optimizer:
   variant: PR+        # nonlinear CG: PR+ (Polak-Ribiere+), FR (Fletcher-Reeves), SD (steepest)
   max_iter: 1000

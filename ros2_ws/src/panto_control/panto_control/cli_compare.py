@@ -95,7 +95,8 @@ def table2(unc, con, fine=None):
         f'{"lambda_F (eq. 93) [%]":28s}{ours["lambda_F"]:14.3f}{p["lambda_F"]:14.3f}',
     ]
     inner_u, inner_c = fu[:-1].std(), fc[:-1].std()
-    lines.append(f'  without the final node t = T (not penalized by the left-rule cost): std '
+    lines.append(f'  without the final node t = T (end-artifact check; unpenalized by the '
+                 f'left rule): std '
                  f'{inner_u:.3f} -> {inner_c:.3f} N, lambda_F = '
                  f'{_percent(inner_u, inner_c):.3f} %')
     if fine is not None:

@@ -92,6 +92,8 @@ def run(args):
           f'(lambda_F = {100 * design.std_reduction:.3f} %)')
     print(f'wrote {path} ({config.steps} rows) and {hist} ({len(res.history)} rows)')
     if not res.converged:
-        print(f'panto {NAME}: warning: the optimization did not converge; raise --max-iter',
-              file=sys.stderr)
+        hint = ('raise --max-iter' if res.iterations >= config.optimizer.max_iter else
+                'the file holds the best iterate found')
+        print(f'panto {NAME}: warning: the optimization did not converge ({res.message}); '
+              f'{hint}', file=sys.stderr)
     return 0

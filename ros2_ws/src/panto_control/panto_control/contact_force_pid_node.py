@@ -2,7 +2,7 @@
 
 The template for your own controller, in any language that can build ``panto_msgs``:
 
-1. subscribe ``/contact_force`` (``panto_msgs/ContactForce``, reliable, keep last 1000);
+1. subscribe ``/contact_force`` (``panto_msgs/ContactForce``, reliable, keep last 5000);
 2. for each message compute u from F;
 3. publish ``/pantograph/command`` (``panto_msgs/ActuatorCommand``) with the SAME
    ``header.stamp`` (and ``step``) as the contact force you answer.

@@ -15,21 +15,26 @@ Discretization (the problem the optimizer actually solves, stated once here):
   coordinate-partitioning projection P of Sect. 6.1 (exactly the simulator's step, so the
   optimized u is optimal for the model it is applied to). ``problem.projection: false`` drops
   P (plain RK4 with constraint drift, ~1 mm over 10 s);
-* quadrature (``cost.quadrature``), default the left rectangle rule
+* quadrature (``cost.quadrature``), default the trapezoid rule on the state/force terms
 
-      J = sum_{k=0}^{N-1} dt g(z_k, u_k, F_k) + h(z_N),   F_k = F(z_k, s(t_k), s_dot(t_k))
+      J = dt sum_{k=0}^{N} w_k [g_z(z_k) + g_F(F_k)] + dt sum_{k=0}^{N-1} g_u(u_k) + h(z_N),
+      w_0 = w_N = 1/2, w_k = 1 otherwise,   F_k = F(z_k, s(t_k), s_dot(t_k))
 
-  (eq. 88 at the nodes). Each u_k is paired with exactly one term, and the control part is
-  the exact integral of the piecewise-constant u. Note F_N (t = T) is then not penalized:
-  it is affected only by u_{N-1}, so the optimum leaves it near its free response (F_N ~ -46
-  N at dt = 0.02 s), which dominates the node std of F. ``trapezoid`` weights the state and
-  force terms of nodes 0 and N by 1/2 (so F_N is penalized); ``rk4`` integrates g with the
-  RK4 stages of the state step (the cost as an extra RK4 state; stage values of F between
-  the nodes are penalized).
+  (eq. 88 at the nodes; g = g_z + g_u + g_F split as in eq. 90). The control part is the
+  exact integral of the piecewise-constant u: u_k is held over [t_k, t_k+1), so there is no
+  u_N and every u_k has the full weight dt. This is the closest node quadrature of the
+  integral of eq. (73); in particular F_N (t = T) is penalized (with weight 1/2). ``left``
+  (rectangle rule, w_N = 0, w_0 = 1) leaves F_N unpenalized: F_N is affected only by
+  u_{N-1}, and the left-rule optimum exploits that (F_N ~ -46 N, a final command ~73 N at
+  dt = 0.02 s), an end artifact that dominates the node std of F (0.707 N vs 0.098 N
+  without the last node). ``rk4`` integrates g with the RK4 stages of the state step (the
+  cost as an extra RK4 state; stage values of F between the nodes are penalized).
 
 Independent reference: a multiple-shooting IPOPT solve reached J* ~ 3927. That value is
-reproduced (3926.9) with ``projection: false``, i.e. it is the optimum of the plain-RK4
-transcription; with the projection (default) the optimum of the same cost is J* ~ 3819.4.
+reproduced (3926.88) with ``projection: false, quadrature: left``, i.e. it is the optimum of
+the plain-RK4, left-rule transcription (the unprojected trapezoid problem gives 3928.59, also
+within 0.05 %). With the projection and the default trapezoid rule the optimum is
+J* ~ 3821.87 (3819.36 for the left rule).
 
 The weights are applied to SI deviations (rad, m, rad/s, m/s, N), as in the paper; the cost
 itself is dimensionless bookkeeping. Note that z~ = 0 with theta1 ~ 2.3 rad makes the state
@@ -57,8 +62,8 @@ N_STATE = 8
 STATE_NAMES = ('theta1', 'theta2', 'theta3', 'x',
                'theta1_dot', 'theta2_dot', 'theta3_dot', 'x_dot')
 STATE_UNITS = ('rad', 'rad', 'rad', 'm', 'rad/s', 'rad/s', 'rad/s', 'm/s')
-#: Quadratures of the running cost: left rectangle (default), trapezoid, RK4 stages.
-QUADRATURES = ('left', 'trapezoid', 'rk4')
+#: Quadratures of the running cost: trapezoid (default), left rectangle, RK4 stages.
+QUADRATURES = ('trapezoid', 'left', 'rk4')
 
 
 class ConfigError(ValueError):
@@ -81,7 +86,7 @@ class QuadraticCost:
     u_ref, F_ref : float
         Control reference u~ [N] and force reference F~ [N].
     quadrature : str
-        ``'left'`` (default), ``'trapezoid'`` or ``'rk4'`` (see the module docstring). The
+        ``'trapezoid'`` (default), ``'left'`` or ``'rk4'`` (see the module docstring). The
         node methods below use the trapezoid weights for ``'rk4'``: they then serve only
         reporting and the preconditioner; its cost and partials come from
         :func:`panto_control.sweeps.stage_sweep`.
@@ -94,7 +99,7 @@ class QuadraticCost:
     z_ref: np.ndarray
     u_ref: float
     F_ref: float
-    quadrature: str = 'left'
+    quadrature: str = 'trapezoid'
 
     def node_weights(self, n_steps: int) -> np.ndarray:
         """Quadrature weights w_k (N+1,) of the state/force terms, in units of dt."""
@@ -159,7 +164,8 @@ class QuadraticCost:
         psi : ndarray, shape (N,)
             dJ/du_k = dt Q_u (u_k - u~) (F does not depend on u directly).
         eta : ndarray, shape (n,)
-            dJ/dz_N = Q_T (z_N - z~) + the node-N running term (zero for the left rule).
+            dJ/dz_N = Q_T (z_N - z~) + the node-N running term (weight 1/2 for the trapezoid
+            rule, zero for the left rule).
         """
         n_steps = U.shape[0]
         w = self.node_weights(n_steps)
@@ -175,7 +181,8 @@ class QuadraticCost:
 class FeedforwardConfig:
     """Weights, references, horizon and optimizer settings of the feedforward problem.
 
-    Defaults are the paper's eqs. (91)-(92) with T = 10 s, dt = 0.02 s and u^0 = 0.
+    Defaults are the paper's eqs. (91)-(92) with T = 10 s, dt = 0.02 s, u^0 = 0, the
+    trapezoid quadrature and the projection on.
     """
 
     Q_T: tuple = (1e2,) * N_STATE
@@ -188,7 +195,7 @@ class FeedforwardConfig:
     horizon: float = 10.0
     dt: float = 0.02
     u_initial: float = 0.0
-    quadrature: str = 'left'
+    quadrature: str = 'trapezoid'
     projection: bool = True
     optimizer: OptimizerSettings = field(default_factory=OptimizerSettings)
 
@@ -297,8 +304,8 @@ def default_reference_file() -> str:
 def load_config(path: str | None = None, **overrides) -> FeedforwardConfig:
     """Read and validate a feedforward YAML file (default: the package's feedforward.yaml).
 
-    The file has the sections ``problem`` (horizon [s], dt [s], u_initial [N]), ``cost``
-    (Q_T, Q_z, Q_u, Q_F, z_ref, u_ref, F_ref) and ``optimizer``
+    The file has the sections ``problem`` (horizon [s], dt [s], u_initial [N], projection),
+    ``cost`` (Q_T, Q_z, Q_u, Q_F, z_ref, u_ref, F_ref, quadrature) and ``optimizer``
     (:class:`panto_control.optimizer.OptimizerSettings` fields); missing keys keep the
     defaults, unknown keys are errors. ``overrides`` (flat names, ``None`` ignored) win.
 
@@ -371,9 +378,9 @@ class PantographOCP:
     Implements the problem protocol of :func:`panto_control.optimizer.minimize`:
     ``cost(u)`` (forward sweep only), ``cost_and_gradient(u)`` (forward sweep with the
     exact step Jacobians, then the discrete adjoint of :mod:`panto_control.adjoint`) and
-    ``build_preconditioner()``. The default discretization (projected RK4, left rule) runs
-    on the simulator's kernels :func:`panto_sim.kernels.simulate_loop` and
-    :func:`panto_sim.kernels.simulate_sensitivities`; the variants on
+    ``build_preconditioner()``. The node quadratures (``trapezoid``, the default, and
+    ``left``; projected or plain RK4) run on the simulator's kernels :func:`panto_sim.kernels.simulate_loop` and
+    :func:`panto_sim.kernels.simulate_sensitivities`; the ``rk4`` quadrature on
     :mod:`panto_control.sweeps`.
     """
 

@@ -27,8 +27,9 @@ Algorithm (per iteration k)
 6. golden-section bracketing; 7. Brent (see :mod:`panto_control.line_search`).
 
 Convergence: |G^k| <= gtol |G^0|, or a relative cost decrease (J_{k-1} - J_k) / |J_k| <= ftol
-on ``patience`` consecutive iterations. The cost decreases monotonically: a step is only
-accepted if it lowers J.
+on ``patience`` consecutive iterations; nothing else sets ``converged``. A line search that
+finds no decrease (also along -M^-1 G) ends the iteration with ``converged`` False and a
+message saying so. The cost decreases monotonically: a step is only accepted if it lowers J.
 """
 
 from __future__ import annotations
@@ -142,7 +143,8 @@ class OptimizationResult:
     iterations : int
         CG iterations done (gradient evaluations - 1).
     converged : bool
-        A convergence criterion was met.
+        The gtol test passed, or the ftol test on ``patience`` consecutive iterations (a
+        failed line search or the iteration limit leaves it False).
     message : str
         Why the iteration stopped.
     history : list of dict
@@ -336,10 +338,16 @@ def minimize(problem, u0=None, settings: OptimizerSettings | None = None, progre
                 ls2.evaluations += ls.evaluations
                 ls = ls2
             if not ls.success:
+                # No stopping test has passed (or the loop would have ended): this is not
+                # convergence, whatever the earlier decreases were. ``converged`` means only
+                # the gtol test or ftol on ``patience`` consecutive iterations.
                 iteration -= 1
-                converged = g_norm <= settings.gtol * g_norm0 or small_steps > 0
-                message = ('line search found no decrease along the steepest-descent '
-                           'direction (the cost is at its round-off floor)')
+                converged = False
+                message = (f'line search failed: no decrease along the steepest-descent '
+                           f'direction after iteration {iteration} (|G| = {g_norm:.3e} > '
+                           f'gtol {settings.gtol:g} x initial {g_norm0:.3e}; relative '
+                           f'decrease <= ftol {settings.ftol:g} on {small_steps} of '
+                           f'{settings.patience} consecutive iterations); not converged')
                 break
             u_new = u + ls.alpha * e                                     # eq. (84)
             J_new, G_new = problem.cost_and_gradient(u_new)              # steps 1-3

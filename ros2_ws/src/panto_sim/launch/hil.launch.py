@@ -30,6 +30,9 @@ ARGUMENTS = {
     'record': ('', 'directory for the MCAP recording; empty: no recording'),
     'rtf': ('1.0', 'realtime mode: real-time factor'),
     'timeout_policy': ('hold', 'lockstep input timeout: hold, zero or stop'),
+    'command_timeout': ('1.0', 'lockstep: wait for a command this long [s]'),
+    'u_max': ('1000.0', 'actuator force limit [N]'),
+    'realtime_priority': ('0', 'realtime: SCHED_FIFO priority of the simulator (0: off)'),
 }
 
 
@@ -44,7 +47,7 @@ def _nodes(context):
     actions = []
     if arg['record']:
         actions.append(Node(package='panto_sim', executable='recorder', name='recorder',
-                            parameters=[{'output': os.path.join(arg['record'], 'run.mcap'),
+                            parameters=[{'output': arg['record'].rstrip('/') + '/',
                                          'controller': controller}]))
     actions.append(Node(package='panto_sim', executable='catenary', name='catenary',
                         parameters=peers + [{'lookahead': lookahead}]))
@@ -61,6 +64,9 @@ def _nodes(context):
                      parameters=[params_file, grid, {
                          'mode': arg['mode'], 'real_time_factor': float(arg['rtf']),
                          'timeout_policy': arg['timeout_policy'],
+                         'command_timeout': float(arg['command_timeout']),
+                         'u_max': float(arg['u_max']),
+                         'realtime_priority': int(arg['realtime_priority']),
                          'expect_command': controller != 'none',
                          'startup_timeout': 300.0 if controller == 'external' else 30.0,
                          'wait_for_subscribers': 1 if arg['record'] else 0}])

@@ -32,6 +32,11 @@ COMMAND_MODULES = (
 )
 
 
+#: Packages whose commands are optional: panto_control depends on panto_sim, not the
+#: reverse, so its commands are offered only when it is installed.
+OPTIONAL_PACKAGES = ('panto_control',)
+
+
 def build_parser():
     """The ``panto`` argument parser with every registered command."""
     parser = argparse.ArgumentParser(
@@ -39,7 +44,13 @@ def build_parser():
         description='panto: ROS 2 simulation of a railway pantograph/catenary system.')
     subparsers = parser.add_subparsers(dest='command', metavar='<command>')
     for name in COMMAND_MODULES:
-        importlib.import_module(name).register(subparsers)
+        try:
+            module = importlib.import_module(name)
+        except ModuleNotFoundError as exc:
+            if exc.name not in OPTIONAL_PACKAGES:
+                raise
+            continue
+        module.register(subparsers)
     return parser
 
 

@@ -41,9 +41,6 @@ def run_simulation(args):
     except ParameterError as exc:
         raise CliError(str(exc)) from None
     steps = params.steps
-    if abs(steps * params.dt - params.duration) > 1e-9 * params.duration:
-        raise CliError(f'duration {params.duration:g} s is not a whole number of steps of '
-                       f'dt = {params.dt:g} s')
     u = np.zeros(steps)
     if args.feedforward:
         try:

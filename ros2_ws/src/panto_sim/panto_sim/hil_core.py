@@ -160,6 +160,8 @@ class RunStats:
     commands_used: int = 0
     commands_missed: int = 0
     support_missed: int = 0
+    support_taylor: int = 0
+    retriggers: int = 0
     max_constraint_pos: float = 0.0
     max_constraint_vel: float = 0.0
     wall_start: float = field(default_factory=time.perf_counter)

@@ -21,9 +21,6 @@ from . import kernels
 from .model import PantographModel, support_motion
 from .params import PantographParameters
 
-#: Candidate dependent-coordinate pairs (x never enters the constraints, so it is independent).
-DEPENDENT_PAIRS = ((0, 1), (1, 2), (0, 2))
-
 
 class SimulationError(RuntimeError):
     """Numerical failure of the integration; names the step, the time and the cause."""
@@ -41,11 +38,13 @@ def choose_partition(q) -> tuple:
     (i, j) is |sin(theta_i - theta_j)|; the pair maximizing it is chosen. Returns
     (dep, ind) as int64 arrays of length 2. Raises SimulationError if every pair is singular.
     """
-    best = max(DEPENDENT_PAIRS, key=lambda ij: abs(math.sin(q[ij[0]] - q[ij[1]])))
-    if abs(math.sin(q[best[0]] - q[best[1]])) <= kernels.PARTITION_MIN_SINE:
+    dep, ind = np.zeros(2, dtype=np.int64), np.zeros(2, dtype=np.int64)
+    z = np.zeros(8)
+    z[:4] = q
+    kernels.choose_dependent(z, dep, ind)
+    if abs(math.sin(q[dep[0]] - q[dep[1]])) <= kernels.PARTITION_MIN_SINE:
         raise SimulationError(kernels.STATUS_SINGULAR, 0, 0.0)
-    ind = [i for i in range(4) if i not in best]
-    return np.array(best, dtype=np.int64), np.array(ind, dtype=np.int64)
+    return dep, ind
 
 
 def stage_times(t0: float, dt: float, steps: int) -> np.ndarray:
@@ -120,9 +119,21 @@ class Integrator:
             raise ValueError(f'dt must be a positive finite number of seconds, got {dt!r}')
         self.projection = bool(projection)
         self.P = kernels.parameter_vector(params)
-        self.dep, self.ind = choose_partition(params.q0)
+        self._dep0, self._ind0 = choose_partition(params.q0)
         self.z0 = initial_state(params, self.dep, self.ind) if projection else \
             np.concatenate([params.q0, params.qd0]).astype(np.float64)
+        # the partition of the step-by-step path; the kernels may re-choose it in place
+        self._step_dep, self._step_ind = self.dep, self.ind
+
+    @property
+    def dep(self) -> np.ndarray:
+        """Dependent coordinates at the start of a run (a fresh copy: kernels mutate it)."""
+        return self._dep0.copy()
+
+    @property
+    def ind(self) -> np.ndarray:
+        """Independent coordinates at the start of a run (a fresh copy)."""
+        return self._ind0.copy()
 
     # -- one step (nodes) -----------------------------------------------------------
     def step(self, z, u, s3, sd3, k: int = 0) -> np.ndarray:
@@ -130,8 +141,8 @@ class Integrator:
         out = np.empty(8)
         status = kernels.rk4_step(self.P, np.asarray(z, dtype=np.float64), float(u),
                                   np.asarray(s3, dtype=np.float64),
-                                  np.asarray(sd3, dtype=np.float64), self.dt, self.dep,
-                                  self.ind, self.projection, out)
+                                  np.asarray(sd3, dtype=np.float64), self.dt,
+                                  self._step_dep, self._step_ind, self.projection, out)
         if status != kernels.STATUS_OK:
             raise SimulationError(status, k, k * self.dt)
         return out

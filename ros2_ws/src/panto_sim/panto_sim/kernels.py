@@ -32,6 +32,8 @@ NEWTON_TOL = 1e-13
 NEWTON_MAXIT = 25
 #: |det A_d| / (|a_i| |a_j|) = |sin(theta_i - theta_j)| below this is a singular partition.
 PARTITION_MIN_SINE = 1e-6
+#: Below this normalized |det A_d| the partition is re-chosen (best conditioned pair).
+REPARTITION_SINE = 0.2
 
 _jit = numba.njit(cache=True, fastmath=False, nogil=True)
 
@@ -138,12 +140,33 @@ def state_function(P, z, u, s, sd, out):
 
 # ---------------------------------------------------------------------------- partitioning
 @_jit
+def choose_dependent(z, dep, ind):
+    """Re-choose (in place) the dependent pair with the largest |sin(theta_a - theta_b)|.
+
+    Column j of A is 2 L_j [-sin, cos](theta_j), so that is the normalized |det A_d|; x never
+    enters the constraints and stays independent.
+    """
+    best, b0, b1 = -1.0, 0, 1
+    for a0, a1 in ((0, 1), (1, 2), (0, 2)):
+        value = abs(np.sin(z[a0] - z[a1]))
+        if value > best:
+            best, b0, b1 = value, a0, a1
+    dep[0], dep[1] = b0, b1
+    ind[0] = 3 - b0 - b1
+    ind[1] = 3
+
+
+@_jit
 def project(P, z, dep, ind):
     """Generalized coordinate partitioning (Sect. 6.1), in place on z (8,).
 
     Newton-Raphson on the dependent coordinates q_d until ||f|| < NEWTON_TOL, then the
-    dependent velocities from A_d q_d_dot = -A_i q_i_dot (2x2 LU). Returns a status code.
+    dependent velocities from A_d q_d_dot = -A_i q_i_dot (2x2 LU). If the partition ``dep``
+    has become ill-conditioned (normalized |det A_d| < REPARTITION_SINE) it is re-chosen in
+    place first. Returns a status code.
     """
+    if abs(np.sin(z[dep[0]] - z[dep[1]])) < REPARTITION_SINE:
+        choose_dependent(z, dep, ind)
     f = np.empty(2)
     A = np.empty((2, 4))
     i0, i1 = dep[0], dep[1]

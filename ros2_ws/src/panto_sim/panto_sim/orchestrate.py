@@ -7,11 +7,13 @@ equivalent for a standard ROS 2 install.
 
 from __future__ import annotations
 
+import fcntl
 import os
 import random
 import signal
 import subprocess
 import sys
+import tempfile
 import time
 from dataclasses import dataclass, field
 
@@ -46,21 +48,47 @@ def ros_float(value: float) -> str:
     return text if any(c in text for c in '.einf') else text + '.0'
 
 
-def ros_environment(domain_id: int | None = None, network: bool = False) -> dict:
+#: Domains 1-101: their DDS ports stay below Linux's ephemeral port range (32768-60999).
+DOMAIN_RANGE = range(1, 102)
+DOMAIN_LOCK_DIR = os.path.join(tempfile.gettempdir(), 'panto-domains')
+
+
+def allocate_domain():
+    """(domain id, lock file) of a free domain: one that no other panto run holds.
+
+    The lock (flock on /tmp/panto-domains/<id>.lock) is kept by the returned open file until
+    it is closed, i.e. for the whole run, so runs started at once never share a domain.
+    """
+    os.makedirs(DOMAIN_LOCK_DIR, exist_ok=True)
+    for domain in random.sample(DOMAIN_RANGE, len(DOMAIN_RANGE)):
+        handle = open(os.path.join(DOMAIN_LOCK_DIR, f'{domain}.lock'), 'w')
+        try:
+            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            return domain, handle
+        except OSError:
+            handle.close()
+    raise OrchestrationError('no free ROS domain in 1-101 (all held by other panto runs)')
+
+
+def ros_environment(domain_id: int | None = None, network: bool = False) -> tuple:
     """Environment for the nodes: an isolated domain and localhost-only discovery.
 
-    ``domain_id`` None: $ROS_DOMAIN_ID if set, else a random one in 100..200. ``network``
+    ``domain_id`` None: $ROS_DOMAIN_ID if set, else a free one from :func:`allocate_domain`
+    (returned with its lock file, to keep open for the run). ``network``
     True keeps discovery on every interface (a real rig on a LAN).
     """
     env = dict(os.environ)
+    lock = None
     if domain_id is None:
-        domain_id = int(env['ROS_DOMAIN_ID']) if env.get('ROS_DOMAIN_ID') else \
-            random.randint(100, 200)
+        if env.get('ROS_DOMAIN_ID'):
+            domain_id = int(env['ROS_DOMAIN_ID'])
+        else:
+            domain_id, lock = allocate_domain()
     env['ROS_DOMAIN_ID'] = str(domain_id)
     env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'SUBNET' if network else 'LOCALHOST'
     env.setdefault('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp')
     env['PYTHONUNBUFFERED'] = '1'
-    return env
+    return env, lock
 
 
 @dataclass
@@ -94,6 +122,14 @@ class NodeProcess:
     log_path: str
     proc: subprocess.Popen | None = None
 
+    def started(self) -> bool:
+        """Whether the simulator's log says the first step ran."""
+        try:
+            with open(self.log_path, encoding='utf-8', errors='replace') as stream:
+                return 'running: first step' in stream.read()
+        except OSError:
+            return False
+
     def error_line(self) -> str:
         """The last error line of the node's log (or its last line)."""
         try:
@@ -113,6 +149,7 @@ class RunResult:
     codes: dict
     domain_id: int
     wall_time: float
+    lost_nodes: list = field(default_factory=list)
 
 
 def feedforward_path(cfg: RunConfig) -> str:
@@ -203,11 +240,13 @@ def run(cfg: RunConfig, echo=print) -> RunResult:
     os.makedirs(log_dir, exist_ok=True)
     if cfg.record_dir:
         os.makedirs(cfg.record_dir, exist_ok=True)
-    env = ros_environment(cfg.domain_id, cfg.network)
+    env, domain_lock = ros_environment(cfg.domain_id, cfg.network)
     nodes, recording = build_commands(cfg, log_dir)
     start = time.perf_counter()
     codes = {}
     failure = None
+    running = False
+    lost = []
     try:
         for node in nodes:
             log = open(node.log_path, 'w', encoding='utf-8')
@@ -220,12 +259,17 @@ def run(cfg: RunConfig, echo=print) -> RunResult:
                  f'subscribe /contact_force, publish /pantograph/command')
         simulator = nodes[-1]
         while simulator.proc.poll() is None:
+            running = running or simulator.started()
             for node in nodes[:-1]:
                 code = node.proc.poll()
                 if code is not None and node.name not in codes:
                     codes[node.name] = code
-                    if code != 0 and failure is None:
-                        failure = node
+                    if running:      # the simulator's timeout policy handles a lost peer
+                        lost.append(node.name)
+                        echo(f'panto run: warning: node {node.name} exited with code {code} '
+                             f'during the run; the simulator applies its timeout policy')
+                    elif code != 0 and failure is None:
+                        failure = node          # a peer that cannot start: stop at once
             if failure is not None:
                 break
             time.sleep(0.05)
@@ -239,14 +283,16 @@ def run(cfg: RunConfig, echo=print) -> RunResult:
                 codes[node.name] = stop_process(node.proc) if node.name not in codes or \
                     node.proc.poll() is None else node.proc.returncode
     wall = time.perf_counter() - start
+    if domain_lock is not None:
+        domain_lock.close()
     bad = {name: code for name, code in codes.items()
-           if code not in (0, -signal.SIGINT, 130)}
+           if code not in (0, -signal.SIGINT, 130) and name not in lost}
     if failure is not None or bad:
         culprit = failure or next(n for n in nodes if n.name in bad)
         raise OrchestrationError(
             f'node {culprit.name} failed (exit code {codes.get(culprit.name)}): '
             f'{culprit.error_line()} [logs: {log_dir}]')
-    return RunResult(0, recording, log_dir, codes, int(env['ROS_DOMAIN_ID']), wall)
+    return RunResult(0, recording, log_dir, codes, int(env['ROS_DOMAIN_ID']), wall, lost)
 
 
 def main_error(message: str) -> int:

@@ -108,6 +108,10 @@ class PantographParameters:
                 raise ParameterError(
                     f'parameter {f.name!r} = {value} {f.metadata["unit"]}: must be >= 0 '
                     f'({f.metadata["description"]})')
+        if abs(self.steps * self.dt - self.duration) > 1e-9 * self.duration:
+            raise ParameterError(
+                f'duration = {self.duration:g} s is not a whole number of steps of dt = '
+                f'{self.dt:g} s')
         residual = np.linalg.norm(loop_residual(self, self.q0))
         if residual > LOOP_CLOSURE_TOLERANCE:
             raise ParameterError(

@@ -101,10 +101,29 @@ def declare_model_parameters(node, names=None) -> dict:
     return values
 
 
+#: Settings of every panto node: a shared ``/**`` parameter file may hold any of them, and a
+#: node ignores the ones meant for its peers.
+PANTO_NODE_SETTINGS = frozenset({
+    'mode', 'real_time_factor', 'command_timeout', 'support_timeout', 'timeout_policy',
+    'expect_command', 'startup_timeout', 'wait_for_subscribers', 'u_max',
+    'command_limit_policy', 'deadline_tolerance', 'realtime_priority',     # simulator
+    'lookahead', 'feedforward_file',                                       # catenary, ff
+    'kp', 'ki', 'kd', 'setpoint',                                          # PID
+    'output', 'topics', 'controller', 'queue_depth', 'flush_period', 'chunk_size'})
+#: Parameters that rclpy itself understands on every node.
+RCLPY_PARAMETERS = frozenset({'use_sim_time', 'start_type_description_service'})
+
+
 def check_unknown(node, allowed) -> None:
-    """Refuse parameter-file names that are neither model parameters nor in ``allowed``."""
-    known = set(PantographParameters.names()) | set(allowed) | {'use_sim_time'}
-    unknown = sorted(set(parameter_overrides(node)) - known)
+    """Refuse parameter-file names no panto node knows (typos, stale names).
+
+    Model parameters, ``allowed``, the settings of the other panto nodes, rclpy's own
+    parameters and ``qos_overrides.*`` pass.
+    """
+    known = set(PantographParameters.names()) | set(allowed) | PANTO_NODE_SETTINGS | \
+        RCLPY_PARAMETERS
+    unknown = sorted(name for name in set(parameter_overrides(node)) - known
+                     if not name.startswith('qos_overrides.'))
     if unknown:
         raise ParameterError(f'unknown parameter(s) {", ".join(unknown)} for node '
                              f'{node.get_name()!r}')

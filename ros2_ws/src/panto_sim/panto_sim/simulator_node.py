@@ -44,6 +44,10 @@ from .ros_params import check_unknown, declare, model_parameters
 
 #: Wall time after the discovery conditions hold before the first step [s] (endpoint match).
 DISCOVERY_SETTLE = 0.5
+#: Lockstep: re-publish the tick of a step whose support has not come after this long [s].
+RETRIGGER = 0.1
+#: Marks an input of a step that was received but refused (the policy applies at once).
+REJECTED = object()
 #: Realtime: sleep through the executor until this long before a deadline, then spin [s].
 SPIN_MARGIN = 0.0003
 DIAGNOSTICS_PERIOD = 1.0
@@ -134,6 +138,7 @@ class SimulatorNode(Node):
         self.status_message = 'running'
         self.status_level = DiagnosticStatus.OK
         self._last_warning = -1.0
+        self._rejections = {}
         self._reanchor = False
         self.stop_requested = None          # set to the signal name by SIGINT/SIGTERM
         self._pace_factor = self.real_time_factor
@@ -180,13 +185,23 @@ class SimulatorNode(Node):
 
     def _on_support(self, msg: CatenaryState):
         stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        step = step_of_stamp(stamp, self.dt)
         if msg.step_dt > 0 and abs(msg.step_dt - self.dt) <= 1e-9 * self.dt:
             s3 = np.array([msg.s, msg.s_half, msg.s_end])
             sd3 = np.array([msg.s_dot, msg.s_dot_half, msg.s_dot_end])
-        else:
+        elif msg.step_dt > 0:                          # stage samples of another grid
+            self.support.put(step, REJECTED)
+            self._rejections[step] = (f'support stage samples for step_dt = {msg.step_dt:g} '
+                                      f's, the simulator runs dt = {self.dt:g} s')
+            return
+        else:                                          # a plain sample: Taylor, reported
             s3, sd3 = taylor_stages(msg.s, msg.s_dot, msg.s_ddot, self.dt)
+            self.stats.support_taylor += 1
         if np.all(np.isfinite(s3)) and np.all(np.isfinite(sd3)):
-            self.support.put(step_of_stamp(stamp, self.dt), (s3, sd3))
+            self.support.put(step, (s3, sd3))
+        else:
+            self.support.put(step, REJECTED)
+            self._rejections[step] = 'non-finite support sample'
 
     def _on_command(self, msg: ActuatorCommand):
         stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
@@ -195,58 +210,80 @@ class SimulatorNode(Node):
             self.commands.put(step, None)
             return
         value, reason = self.gate.filter(msg.force)
-        if value is None:
-            self._warn(reason)
-            return
         self.commanded = True
+        if value is None:                 # the policy applies at once for this step
+            self._warn(reason)
+            self.commands.put(step, REJECTED)
+            return
         self.commands.put(step, value)
 
-    def _spin_until(self, predicate, timeout):
-        deadline = time.monotonic() + timeout
+    def _spin_until(self, predicate, timeout, retrigger=None):
+        """Spin until ``predicate()`` or the timeout [s]; ``retrigger()`` every RETRIGGER s.
+
+        Re-publishing the tick of a step is harmless (the peers publish each step once)
+        and recovers a tick lost while a peer's subscription was still being matched.
+        """
+        start = time.monotonic()
+        deadline = start + timeout
+        next_retrigger = start + RETRIGGER
         while not predicate():
             if self.stop_requested:
                 raise RunInterrupted(self.stop_requested)
-            remaining = deadline - time.monotonic()
+            now = time.monotonic()
+            remaining = deadline - now
             if remaining <= 0:
                 return False
+            if retrigger is not None and now >= next_retrigger:
+                next_retrigger = now + RETRIGGER
+                self.stats.retriggers += 1
+                retrigger()
             self.executor_.spin_once(timeout_sec=min(remaining, 0.05))
         return True
 
     def _support_for(self, k, last):
         """(s3, sd3) for step k, applying the mode's rules; ``last`` the previous one."""
+        value = None
         if self.mode == 'lockstep':
             gone = self.stats.support_missed > 0 and self.count_publishers(SUPPORT_TOPIC) == 0
             timeout = 0.0 if gone else self.support_timeout
-            if self._spin_until(lambda: self.support.has(k), timeout):
-                return self.support.take(k)
+            if self._spin_until(lambda: self.support.has(k), timeout,
+                                retrigger=lambda: self._publish_clock(k)):
+                value = self.support.take(k)
+                if value is REJECTED:
+                    raise RunStopped(self._rejections.pop(k, 'support sample refused'))
         else:
             found = self.support.latest_at_or_before(k)
             if found is not None and found[0] == k:
-                return self.support.take(k)
+                value = self.support.take(k)
+        if value is not None and value is not REJECTED:
+            return value
         self.stats.support_missed += 1
+        if last is None and self.mode == 'lockstep':
+            raise RunStopped(f'no support sample for step {k} (t = {k * self.dt:.6f} s) and '
+                             f'none before it to hold')
         return self._apply_policy('support', k, last)
 
     def _command_for(self, k, last):
         if self.mode == 'lockstep':
-            if not self.commanded and k % 50 == 0:
-                self.commanded = self.count_publishers(COMMAND_TOPIC) > 0
             if not self.commanded:
                 return 0.0
             gone = self.stats.commands_missed > 0 and self.count_publishers(COMMAND_TOPIC) == 0
             timeout = 0.0 if gone else self.command_timeout
             if self._spin_until(lambda: self.commands.has(k), timeout):
-                self.stats.commands_used += 1
-                return self.commands.take(k)
+                value = self.commands.take(k)
+                if value is not REJECTED:
+                    self.stats.commands_used += 1
+                    return value
         else:
             found = self.commands.latest_at_or_before(k)
-            fresh = found is not None and \
+            fresh = found is not None and found[1] is not REJECTED and \
                 (k - found[0]) * self.dt <= self.command_timeout + 1e-12
             if fresh:
                 self.stats.commands_used += 1
                 return found[1]
             if not self.commanded:
                 return 0.0
-            if found is not None:                 # stale: zero-order hold, reported
+            if found is not None and found[1] is not REJECTED:   # stale: held, reported
                 last = found[1]
         self.stats.commands_missed += 1
         return self._apply_policy('command', k, last)
@@ -308,6 +345,7 @@ class SimulatorNode(Node):
             'commands_rejected_limit': self.gate.rejected_limit,
             'commands_saturated': self.gate.saturated,
             'support_received': self.support.received, 'support_missed': st.support_missed,
+            'support_taylor': st.support_taylor, 'clock_retriggers': st.retriggers,
             'timeout_policy': self.timeout_policy,
         }
         status = DiagnosticStatus(level=self.status_level, name='panto_sim: simulator',
@@ -365,8 +403,8 @@ class SimulatorNode(Node):
             remaining = deadline - time.perf_counter()
             if remaining <= 0:
                 return
-            if remaining > SPIN_MARGIN:
-                self.executor_.spin_once(timeout_sec=remaining - SPIN_MARGIN)
+            if remaining > SPIN_MARGIN:          # capped: signals are handled between calls
+                self.executor_.spin_once(timeout_sec=min(remaining - SPIN_MARGIN, 0.05))
             else:
                 self.executor_.spin_once(timeout_sec=0.0)
 
@@ -380,6 +418,8 @@ class SimulatorNode(Node):
         self._publish_run_info()
         if self.mode == 'realtime' and self.realtime_priority > 0:
             self._set_realtime_priority()
+        # a controller is part of the run if expected or discovered by now (decided once)
+        self.commanded = self.expect_command or self.count_publishers(COMMAND_TOPIC) > 0
         primed = self.mode == 'realtime' and self._prime()
         integ = self.integrator
         z = integ.z0.copy()
