@@ -350,3 +350,34 @@ def test_two_runs_on_different_domains_do_not_interfere(tmp_path):
         forces = np.array([m.force for m in run.decoded('/contact_force')])
         assert forces.shape == (501,)
         assert np.abs(forces - expected[name]).max() <= 1e-6
+
+
+def test_panto_run_survives_a_killed_controller_and_records_it(tmp_path):
+    """Through `panto run`: the controller dies mid-run, the run and its recording complete."""
+    from panto_sim.mcap_read import open_run
+    ff = tmp_path / 'ff.csv'
+    Feedforward(dt=0.001, u=ramp(np.arange(5000))).write(str(ff))
+    proc = subprocess.Popen([sys.executable, '-m', 'panto_sim.cli', 'run', '--dt', '0.001',
+                             '--duration', '5', '--controller', 'feedforward', '--feedforward',
+                             str(ff), '--command-timeout', '0.3', '--record', str(tmp_path),
+                             '--name', 'cut'],
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    log = tmp_path / 'logs' / 'simulator.log'
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline and not (log.exists() and 'first step' in log.read_text()):
+        time.sleep(0.1)
+    time.sleep(1.0)
+    children = subprocess.run(['pgrep', '-P', str(proc.pid)], capture_output=True,
+                              text=True).stdout.split()
+    controller = [int(pid) for pid in children
+                  if 'lib/panto_control/feedforward' in open(f'/proc/{pid}/cmdline').read()]
+    assert len(controller) == 1
+    os.kill(controller[0], signal.SIGKILL)
+    out, _ = proc.communicate(timeout=120)
+    assert proc.returncode == 0, out
+    assert 'node feedforward exited' in out and 'timeout policy' in out
+    run = open_run(str(tmp_path / 'cut.mcap'))
+    assert run.counts['/pantograph/state'] == 5001                 # the run completed
+    final = list(run.decoded('/diagnostics'))[-1].status[0]
+    values = {kv.key: kv.value for kv in final.values}
+    assert int(values['commands_missed']) > 0
