@@ -279,3 +279,27 @@ def test_generated_kernels_are_up_to_date():
     result = subprocess.run([sys.executable, script, '--check'], capture_output=True,
                             text=True)
     assert result.returncode == 0, result.stderr
+
+
+def test_simulate_cli_writes_the_reference_csv(tmp_path, params):
+    """`panto simulate` with defaults: 501 rows, the documented header, the integrator's
+    numbers (read back with the csv module, independently of numpy's writer)."""
+    import csv
+    import subprocess
+    import sys
+    out = tmp_path / 'run.csv'
+    result = subprocess.run([sys.executable, '-m', 'panto_sim.cli', 'simulate', '--out',
+                             str(out)], capture_output=True, text=True, timeout=300)
+    assert result.returncode == 0, result.stdout + result.stderr
+    with open(out, newline='') as stream:
+        rows = list(csv.reader(stream))
+    assert ','.join(rows[0]) == ('t,theta1,theta2,theta3,x,theta1_dot,theta2_dot,theta3_dot,'
+                                 'x_dot,s,s_dot,u,F,constraint_pos,constraint_vel')
+    data = np.array(rows[1:], dtype=float)
+    assert data.shape == (501, 15)
+    traj = simulate(params)
+    assert np.array_equal(data[:, 0], traj.t)
+    assert np.array_equal(data[:, 12], traj.contact_force)      # %.17g round-trips exactly
+    assert np.array_equal(data[:, 1:9], traj.z)
+    assert np.all(data[:, 11] == 0.0)
+    assert data[:, 13].max() < 1e-10

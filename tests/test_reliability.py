@@ -232,10 +232,12 @@ def test_controller_killed_in_realtime(spawn, tmp_path, feedforward_1ms):
     assert int(values['commands_missed']) > 0 and final.level == final.WARN
 
 
-def test_catenary_killed_in_lockstep(spawn, tmp_path):
+@pytest.mark.parametrize('mode', ['lockstep', 'realtime'])
+def test_catenary_killed_mid_run(spawn, tmp_path, mode):
     listener = Listener(TOPICS)
     try:
-        simulator, procs, logs = start_run(spawn, tmp_path, 0.001, 5.0, support_timeout=0.3)
+        simulator, procs, logs = start_run(spawn, tmp_path, 0.001, 5.0, support_timeout=0.3,
+                                           mode=mode)
         assert listener.wait_for(lambda: len(listener.messages['/pantograph/state']) > 500, 30)
         procs['catenary'].send_signal(signal.SIGKILL)
         finish(simulator, logs, timeout=120)

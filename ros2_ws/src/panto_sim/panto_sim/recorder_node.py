@@ -123,7 +123,7 @@ class RecorderNode(Node):
         self.declare_parameter('feedforward_file', '', ParameterDescriptor(
             description='feedforward file of the run, attached to the recording (path)',
             read_only=True))
-        self.declare_parameter('queue_depth', 5000, ParameterDescriptor(
+        self.declare_parameter('queue_depth', 1000, ParameterDescriptor(
             description='subscription queue depth per topic (messages)', read_only=True))
         self.declare_parameter('flush_period', 1.0, ParameterDescriptor(
             description='period of writing the chunk in progress to disk (s, wall clock); '
