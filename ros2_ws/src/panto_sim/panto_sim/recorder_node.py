@@ -75,6 +75,22 @@ def qos_to_dict(profile) -> dict:
                     avoid_ros_namespace_conventions=profile.avoid_ros_namespace_conventions)
 
 
+def peak_rss_mib() -> float:
+    """Peak resident memory of this process image [MiB] (VmHWM).
+
+    Not getrusage's ru_maxrss: Linux carries that over fork and exec, so a recorder started
+    from a large parent (a test runner) would report the parent's peak.
+    """
+    try:
+        with open('/proc/self/status', encoding='ascii') as stream:
+            for line in stream:
+                if line.startswith('VmHWM:'):
+                    return int(line.split()[1]) / 1024.0
+    except OSError:
+        pass
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
 def default_output_path(output: str) -> str:
     """File name of the recording: ``output`` itself, or ``<dir>/<timestamp>.mcap``."""
     stamp = datetime.datetime.now().strftime('%Y%m%d_%H%M%S')
@@ -326,7 +342,7 @@ class RecorderNode(Node):
         size = os.path.getsize(self.path)
         span = (self._t_last - self._t_first) if self._t_first is not None else 0.0
         rate = self._received / span if span > 0 else 0.0
-        rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+        rss = peak_rss_mib()
         detail = ', '.join(f'{name}: {n}' for name, n in counts.items())
         self.get_logger().info(
             f'closed {self.path}: {sum(counts.values())} messages ({detail}); '
