@@ -82,7 +82,7 @@ def run(args):
             feedforward = _optimize(args, out_dir)
             progress.done(feedforward)
         cfg = RunConfig(mode='lockstep', params_file=args.params, record_dir=out_dir,
-                        log_dir=os.path.join(out_dir, 'logs'), feedforward_file=feedforward)
+                        feedforward_file=feedforward)
         read_feedforward(feedforward_path(cfg)).check_fits(params.dt, params.duration)
     except (ValueError, OSError) as exc:
         print(f'panto study: error: {exc}')
@@ -93,6 +93,7 @@ def run(args):
             progress.stage(f'{name} lockstep run ({params.steps} steps of {params.dt:g} s, '
                            f'controller {controller}), recorded to MCAP')
             cfg.controller, cfg.record_name = controller, name
+            cfg.log_dir = os.path.join(out_dir, 'logs', name)
             result = run_nodes(cfg)
             recordings[name] = result.recording
             progress.done(result.recording)

@@ -11,8 +11,27 @@ import signal
 import sys
 
 import rclpy
+from rclpy.duration import Duration
 from rclpy.executors import ExternalShutdownException
 from rclpy.experimental import EventsExecutor
+
+#: Wall time a node waits at exit for its subscribers' acknowledgments, per publisher [s].
+FLUSH_TIMEOUT = 2.0
+
+
+def flush_publishers(node, timeout: float = FLUSH_TIMEOUT) -> bool:
+    """Wait until every subscriber acknowledged every message this node published.
+
+    A reliable sample not yet delivered when the process exits is lost (e.g. the tail of a
+    run for a recorder that is a little behind). Returns True if all were acknowledged.
+    """
+    done = True
+    for publisher in list(node.publishers):
+        try:
+            done &= publisher.wait_for_all_acked(Duration(seconds=timeout))
+        except Exception:  # noqa: BLE001 - context already shut down: nothing to wait for
+            return False
+    return done
 
 
 def spin(node) -> int:
@@ -23,18 +42,19 @@ def spin(node) -> int:
     """
     executor = EventsExecutor()
     executor.add_node(node)
-    while rclpy.ok():
+    while rclpy.ok() and not getattr(node, 'stop_requested', None):
         executor.spin_once(timeout_sec=0.1)
     return 0
 
 
 def run_node(factory, name, run=spin, startup_errors=(ValueError,), on_exit=None, args=None,
-             own_signals=False):
+             own_signals=True):
     """Create the node with ``factory()`` and execute ``run(node) -> exit code``.
 
-    ``own_signals``: instead of rclpy's handler (which invalidates the context at once),
-    SIGINT/SIGTERM set ``node.stop_requested`` so a run loop can end its step, report and
-    return; before the node exists they interrupt as usual.
+    ``own_signals`` (default): instead of rclpy's handler (which invalidates the context at
+    once), SIGINT/SIGTERM set ``node.stop_requested`` so a run loop can end its step, report
+    and return, and the node's last messages are flushed to its subscribers before it is
+    destroyed; before the node exists they interrupt as usual.
     """
     if own_signals:
         rclpy.init(args=args, signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
@@ -61,6 +81,7 @@ def run_node(factory, name, run=spin, startup_errors=(ValueError,), on_exit=None
         code = 0
     finally:
         if node is not None:
+            flush_publishers(node)
             if on_exit is not None:
                 on_exit(node)
             node.destroy_node()

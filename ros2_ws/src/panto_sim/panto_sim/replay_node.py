@@ -29,6 +29,7 @@ from rcl_interfaces.msg import ParameterDescriptor, ParameterType
 
 from .mcap_read import RunFileError, open_run
 from .mcap_record import parse_qos_profiles
+from .node_main import flush_publishers
 from .recorder_node import import_message_type
 
 DEFAULT_DEPTH = 1000
@@ -156,9 +157,7 @@ class ReplayNode(Node):
             self.publishers_by_topic[topic].publish(data)
             self.published[topic] += 1
             total += 1
-        end = time.monotonic() + 0.5  # reliable delivery of the last messages
-        while not stop.is_set() and time.monotonic() < end:
-            time.sleep(0.01)
+        flush_publishers(self)       # reliable delivery of the last messages
         detail = ', '.join(f'{t}: {n}' for t, n in self.published.items())
         self.get_logger().info(f'replayed {total} messages in {time.monotonic() - wall0:.2f} '
                                f's ({detail})')

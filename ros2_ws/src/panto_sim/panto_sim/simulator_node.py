@@ -36,7 +36,7 @@ from std_msgs.msg import String
 from . import hil_core
 from .hil_core import (CommandGate, RunStats, StepBuffer, stamp_of_step, step_of_stamp)
 from .integrator import Integrator, SimulationError
-from .node_main import run_node
+from .node_main import FLUSH_TIMEOUT, flush_publishers, run_node
 from .qos import (CLOCK_QOS, CLOCK_TOPIC, COMMAND_TOPIC, CONTACT_FORCE_TOPIC,
                   DIAGNOSTICS_QOS, DIAGNOSTICS_TOPIC, LATCHED_QOS, RUN_INFO_TOPIC,
                   STATE_TOPIC, STREAM_QOS, SUPPORT_TOPIC)
@@ -505,15 +505,23 @@ class SimulatorNode(Node):
         return 0
 
     def _flush(self):
-        """Give subscribers a moment to take the last messages before the node exits."""
-        end = time.monotonic() + 0.3
+        """Before the node exits: wait until every subscriber has acknowledged every message.
+
+        Samples a subscriber has not taken yet vanish with this process (Fast DDS may deliver
+        them from the writer's shared memory), so a recorder that is a little behind would
+        lose the tail of the run. Bounded by FLUSH_TIMEOUT per publisher.
+        """
+        if not flush_publishers(self):
+            self.get_logger().warn('not every subscriber acknowledged the last messages '
+                                   f'within {FLUSH_TIMEOUT:g} s')
+        end = time.monotonic() + 0.1
         while time.monotonic() < end:
             self.executor_.spin_once(timeout_sec=0.05)
 
 
 def main(args=None):
     run_node(SimulatorNode, 'simulator', run=SimulatorNode.run,
-             startup_errors=(ValueError, RunStopped), args=args, own_signals=True)
+             startup_errors=(ValueError, RunStopped), args=args)
 
 
 if __name__ == '__main__':
