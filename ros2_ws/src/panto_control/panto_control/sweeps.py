@@ -25,7 +25,6 @@ _jit = numba.njit(cache=True, nogil=True)
 _state_function = kernels.state_function
 _state_function_jacobian = kernels.state_function_jacobian
 _project = kernels.project
-_projection_jacobian = kernels.projection_jacobian
 _contact_force = kernels.contact_force
 _contact_force_gradient = kernels.contact_force_gradient
 
@@ -98,7 +97,6 @@ def stage_sweep(P, z0, u, s_stage, sd_stage, dt, dep, ind, projection, Qz, zr, Q
     dg = np.empty(8)
     Nz = np.empty((8, 8))
     Nu = np.empty(8)
-    Pz = np.empty((8, 8))
     dFs = np.empty(2)
     running = 0.0
     for i in range(8):
@@ -176,13 +174,7 @@ def stage_sweep(P, z0, u, s_stage, sd_stage, dt, dep, ind, projection, Qz, zr, Q
             psi[k] = dt / 6.0 * gu + dt * Qu * du
             Phi_z = eye + dt / 6.0 * (K1 + 2.0 * K2 + 2.0 * K3 + K4)
             Phi_u = dt / 6.0 * (Ku1 + 2.0 * Ku2 + 2.0 * Ku3 + Ku4)
-            if projection:
-                _projection_jacobian(P, out, dep, ind, Pz)
-                Jz[k] = Pz @ Phi_z
-                Ju[k] = Pz @ Phi_u
-            else:
-                Jz[k] = Phi_z
-                Ju[k] = Phi_u
+            kernels.chain_projection(P, out, dep, ind, projection, Phi_z, Phi_u, Jz[k], Ju[k])
     F[n] = _contact_force(P, Z[n], s_stage[n - 1, 2], sd_stage[n - 1, 2])
     if with_jac:
         _contact_force_gradient(P, Z[n], s_stage[n - 1, 2], sd_stage[n - 1, 2], dF[n], dFs)

@@ -385,6 +385,19 @@ def projection_jacobian(P, z, dep, ind, Pz):
 
 
 @_jit
+def chain_projection(P, z_next, dep, ind, projection, Phi_z, Phi_u, Jz, Ju):
+    """Jacobians of the projected step: Jz = P' Phi_z, Ju = P' Phi_u (P' = I unprojected)."""
+    if projection:
+        Pz = np.empty((8, 8))
+        projection_jacobian(P, z_next, dep, ind, Pz)
+        Jz[:, :] = Pz @ Phi_z
+        Ju[:] = Pz @ Phi_u
+    else:
+        Jz[:, :] = Phi_z
+        Ju[:] = Phi_u
+
+
+@_jit
 def rk4_step_jacobian(P, z, u, s3, sd3, dt, Jz, Ju):
     """Exact Jacobians of the (unprojected) RK4 step map w.r.t. z (8x8) and u (8,)."""
     eye = np.eye(8)
@@ -435,7 +448,6 @@ def simulate_sensitivities(P, z0, u, s_stage, sd_stage, dt, dep, ind, projection
     dFs = np.empty(2)
     Phi_z = np.empty((8, 8))
     Phi_u = np.empty(8)
-    Pz = np.empty((8, 8))
     for i in range(8):
         Z[0, i] = z0[i]
     for k in range(n):
@@ -446,13 +458,7 @@ def simulate_sensitivities(P, z0, u, s_stage, sd_stage, dt, dep, ind, projection
         if status != STATUS_OK:
             return status, k
         rk4_step_jacobian(P, Z[k], u[k], s_stage[k], sd_stage[k], dt, Phi_z, Phi_u)
-        if projection:
-            projection_jacobian(P, Z[k + 1], dep, ind, Pz)
-            Jz[k] = Pz @ Phi_z
-            Ju[k] = Pz @ Phi_u
-        else:
-            Jz[k] = Phi_z
-            Ju[k] = Phi_u
+        chain_projection(P, Z[k + 1], dep, ind, projection, Phi_z, Phi_u, Jz[k], Ju[k])
     F[n] = _contact_force(P, Z[n], s_stage[n - 1, 2], sd_stage[n - 1, 2])
     _contact_force_gradient(P, Z[n], s_stage[n - 1, 2], sd_stage[n - 1, 2], dF[n], dFs)
     return STATUS_OK, n
