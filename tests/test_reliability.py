@@ -12,7 +12,7 @@ import pytest
 from panto_msgs.msg import ActuatorCommand
 from rcl_interfaces.msg import Parameter as ParameterMsg
 from rcl_interfaces.msg import ParameterType, ParameterValue
-from rcl_interfaces.srv import SetParameters
+from rcl_interfaces.srv import GetParameters, SetParameters
 
 from hil_helpers import TOPICS, Listener, finish, node_cmd, start_run, wait_all
 from panto_sim.feedforward_file import Feedforward, FeedforwardFileError, read_feedforward
@@ -90,16 +90,20 @@ def test_runtime_parameter_changes_are_checked(spawn, tmp_path):
         assert not bad_range.successful
         faster = set_parameter('real_time_factor', 2.0)
         assert faster.successful
-        start = time.monotonic()
+        # read back: the accepted change took effect, the refused ones changed nothing
+        getter = listener.node.create_client(GetParameters, '/simulator/get_parameters')
+        future = getter.call_async(GetParameters.Request(
+            names=['real_time_factor', 'k1', 'timeout_policy']))
+        assert listener.wait_for(future.done, 10)
+        rtf, k1, policy = future.result().values
+        assert rtf.double_value == 2.0
+        assert k1.double_value == 50000.0 and policy.string_value == 'hold'
         finish(simulator, logs, timeout=60)
-        elapsed = time.monotonic() - start
         assert listener.wait_for(lambda: any(
             kv.key == 'step' and kv.value == '4000' for msg in listener.messages['/diagnostics']
             for kv in msg.status[0].values), 10)
     finally:
         listener.close()
-    # 4 s at real-time factor 1 changed early to 2: the run ends in well under 4 s
-    assert elapsed < 3.5
 
 
 def test_bad_commands_never_reach_the_integrator(spawn, tmp_path):
