@@ -35,7 +35,7 @@ def pytest_configure(config):
         pytest.exit('the tests run inside panto\'s environment: use ./scripts/test [pytest args]'
                     ' or `source scripts/env.sh` first', returncode=4)
     if not os.environ.get('ROS_DOMAIN_ID'):
-        from panto_sim.orchestrate import allocate_domain
+        from panto_sim.hil.orchestrate import allocate_domain
         domain, lock = allocate_domain()
         _DOMAIN_LOCKS.append(lock)              # held (open) for the whole session
         os.environ['ROS_DOMAIN_ID'] = str(domain)

@@ -53,8 +53,8 @@ def main(argv=None):
     from rosgraph_msgs.msg import Clock
     from std_msgs.msg import String
 
-    from panto_sim.integrator import Integrator, support_stages
-    from panto_sim.params import load_parameters
+    from panto_sim.model.integrator import Integrator, support_stages
+    from panto_sim.model.params import load_parameters
 
     params = load_parameters(None, dt=args.dt, duration=args.steps * args.dt)
     n = params.steps

@@ -159,13 +159,13 @@ def test_executables_installed(pkg, ws_install):
 
 
 def test_cli_help_lists_commands(ros_env):
-    out = subprocess.run([sys.executable, '-m', 'panto_sim.cli'], env=ros_env, check=True,
+    out = subprocess.run([sys.executable, '-m', 'panto_sim.cli.main'], env=ros_env, check=True,
                          capture_output=True, text=True, timeout=60).stdout
     assert 'smoke' in out and 'study' in out and 'simulate' in out
 
 
 def test_cli_smoke(ros_env):
-    proc = subprocess.run([sys.executable, '-m', 'panto_sim.cli', 'smoke', '--timeout', '30'],
+    proc = subprocess.run([sys.executable, '-m', 'panto_sim.cli.main', 'smoke', '--timeout', '30'],
                           env=ros_env, capture_output=True, text=True, timeout=90)
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.startswith('OK:')

@@ -10,9 +10,9 @@ import pytest
 from panto_msgs.msg import ActuatorCommand
 
 from hil_helpers import TOPICS, Listener, finish, forces_by_step, node_cmd, start_run
-from panto_sim.feedforward_file import Feedforward
-from panto_sim.integrator import Integrator, simulate, support_stages
-from panto_sim.params import default_parameter_file, load_parameters
+from panto_sim.formats.feedforward import Feedforward
+from panto_sim.model.integrator import Integrator, simulate, support_stages
+from panto_sim.model.params import default_parameter_file, load_parameters
 
 
 def test_lockstep_uncontrolled_reproduces_offline_run(spawn, tmp_path):
@@ -68,7 +68,7 @@ def test_lockstep_runs_are_bit_identical_run_after_run(spawn, tmp_path):
 
 
 def reference_feedforward_path():
-    from panto_sim.feedforward_file import reference_feedforward_file
+    from panto_sim.formats.feedforward import reference_feedforward_file
     return reference_feedforward_file()
 
 
@@ -90,7 +90,7 @@ def test_lockstep_feedforward_reproduces_offline_controlled_run(spawn, tmp_path,
         assert listener.wait_for(lambda: len(listener.messages['/contact_force']) >= 501, 10)
     finally:
         listener.close()
-    from panto_sim.feedforward_file import read_feedforward
+    from panto_sim.formats.feedforward import read_feedforward
     u = read_feedforward(path).u[:params.steps]
     offline = simulate(params, u=u)
     forces = forces_by_step(listener)

@@ -8,11 +8,11 @@ import numpy as np
 import pytest
 from scipy.optimize import minimize
 
-from panto_sim import kernels
-from panto_sim.integrator import (Integrator, reference_project, reference_simulate,
+from panto_sim.model import kernels
+from panto_sim.model.integrator import (Integrator, reference_project, reference_simulate,
                                   simulate)
-from panto_sim.model import PantographModel
-from panto_sim.params import load_parameters
+from panto_sim.model.reference import PantographModel
+from panto_sim.model.params import load_parameters
 
 
 @pytest.fixture(scope='module')
@@ -288,7 +288,7 @@ def test_simulate_cli_writes_the_reference_csv(tmp_path, params):
     import subprocess
     import sys
     out = tmp_path / 'run.csv'
-    result = subprocess.run([sys.executable, '-m', 'panto_sim.cli', 'simulate', '--out',
+    result = subprocess.run([sys.executable, '-m', 'panto_sim.cli.main', 'simulate', '--out',
                              str(out)], capture_output=True, text=True, timeout=300)
     assert result.returncode == 0, result.stdout + result.stderr
     with open(out, newline='') as stream:

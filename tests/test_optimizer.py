@@ -8,13 +8,13 @@ import os
 import numpy as np
 import pytest
 
-from panto_control.design import optimize_feedforward
-from panto_control.line_search import bracket, brent, line_search
-from panto_control.ocp import (ConfigError, LinearOCP, PantographOCP, QuadraticCost,
+from panto_control.ocp.design import optimize_feedforward
+from panto_control.ocp.line_search import bracket, brent, line_search
+from panto_control.ocp.problem import (ConfigError, LinearOCP, PantographOCP, QuadraticCost,
                                default_reference_file, load_config)
-from panto_control.optimizer import OptimizerSettings, SpectralPreconditioner, minimize
-from panto_sim.feedforward_file import read_feedforward
-from panto_sim.params import load_parameters
+from panto_control.ocp.optimizer import OptimizerSettings, SpectralPreconditioner, minimize
+from panto_sim.formats.feedforward import read_feedforward
+from panto_sim.model.params import load_parameters
 
 #: Independent multiple-shooting IPOPT optimum (same RK4 at dt = 0.02 s, no projection, left
 #: rectangle rule on the running cost - the transcription it reproduces, see ocp.py).
@@ -314,7 +314,7 @@ def test_default_config_is_the_paper():
 
 # ---------------------------------------------------------------------------- CLI
 def test_cli_bad_input_is_one_line(tmp_path, capsys):
-    from panto_sim.cli import main
+    from panto_sim.cli.main import main
 
     bad = tmp_path / 'bad.yaml'
     bad.write_text('cost: {Q_F: -1}\n')
@@ -328,7 +328,7 @@ def test_cli_bad_input_is_one_line(tmp_path, capsys):
 
 @pytest.mark.slow
 def test_cli_optimize_and_compare(tmp_path, capsys):
-    from panto_sim.cli import main
+    from panto_sim.cli.main import main
 
     out = tmp_path / 'ff.csv'
     assert main(['optimize', '--duration', '2', '--out', str(out), '--no-progress']) == 0
@@ -411,7 +411,7 @@ def test_shipped_reference_is_reproducible(params, tmp_path):
     converged runs agree far better than the tolerance, which leaves room for round-off
     differences between platforms.
     """
-    from panto_sim.cli import main
+    from panto_sim.cli.main import main
 
     shipped = read_feedforward(default_reference_file())
     out = tmp_path / 'ref.csv'

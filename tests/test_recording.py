@@ -54,7 +54,7 @@ class Procs:
 
 def recorder_cmd(output, topics=ALL_TOPICS, controller='sine', feedforward=None,
                  flush_period=None):
-    cmd = [sys.executable, '-m', 'panto_sim.recorder_node', '--ros-args',
+    cmd = [sys.executable, '-m', 'panto_sim.nodes.recorder', '--ros-args',
            '-p', f'output:={output}', '-p', f'topics:={json.dumps(list(topics))}',
            '-p', f'controller:={controller}']
     if feedforward:
@@ -121,7 +121,7 @@ def write_feedforward(path, steps, dt):
     sys.path.insert(0, str(REPO / 'tests'))
     from run_emulator import command_law
 
-    from panto_sim.feedforward_file import Feedforward
+    from panto_sim.formats.feedforward import Feedforward
 
     Feedforward(dt=dt, u=np.array([command_law(k, dt) for k in range(steps)]),
                 metadata={'source': 'test'}).write(str(path))
@@ -156,7 +156,7 @@ def recorded(tmp_path_factory, ros_env):
 
 # ------------------------------------------------------------------------------ ROS-free
 def test_message_definition_is_rosbag2_concatenation():
-    from panto_sim.mcap_record import DELIMITER, message_definition
+    from panto_sim.recording.writer import DELIMITER, message_definition
 
     text = message_definition('panto_msgs/msg/ContactForce')
     share = Path(os.environ['PANTO_ROOT']) / 'ros2_ws/install/panto_msgs/share/panto_msgs/msg'
@@ -175,7 +175,7 @@ def test_stamp_read_from_cdr_bytes_and_qos_yaml():
     from rclpy.serialization import serialize_message
     from rosgraph_msgs.msg import Clock
 
-    from panto_sim.mcap_record import (cdr_stamp_ns, parse_qos_profiles, qos_dict,
+    from panto_sim.recording.writer import (cdr_stamp_ns, parse_qos_profiles, qos_dict,
                                        qos_profiles_yaml, type_hash)
 
     msg = PantographState(step=7)
@@ -270,9 +270,9 @@ def test_rerun_mcap_check_passes(recorded):
 
 
 def test_embedded_parameters_and_feedforward(recorded):
-    from panto_sim.mcap_read import open_run
-    from panto_sim.mcap_record import sha256_file
-    from panto_sim.params import load_parameters
+    from panto_sim.recording.reader import open_run
+    from panto_sim.recording.writer import sha256_file
+    from panto_sim.model.params import load_parameters
 
     run = open_run(recorded['path'])
     assert run.parameters() == load_parameters(None, dt=DT, duration=STEPS * DT)
@@ -292,8 +292,8 @@ def test_resimulate_reproduces_the_run(recorded):
 
 def test_resimulate_detects_a_different_run(recorded, tmp_path):
     """Dropping the command stream changes u: the comparison must fail."""
-    from panto_sim.mcap_read import open_run
-    from panto_sim.mcap_record import Rosbag2McapWriter
+    from panto_sim.recording.reader import open_run
+    from panto_sim.recording.writer import Rosbag2McapWriter
 
     run = open_run(recorded['path'])
     out = tmp_path / 'no_command.mcap'
@@ -309,7 +309,7 @@ def test_resimulate_detects_a_different_run(recorded, tmp_path):
     writer.close()
     result = panto('resimulate', out)
     assert result.returncode == 1, result.stdout
-    assert 'u = 0' in result.stdout and 'FAILED' in result.stdout
+    assert 'u = 0' in result.stdout and 'FAILED' in result.stdout + result.stderr
 
 
 def test_rrd_verifies_and_holds_entities_and_timeline(recorded, tmp_path):
@@ -376,7 +376,7 @@ def test_bad_files_give_one_clear_line(command, recorded, tmp_path):
 @pytest.mark.slow
 @pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM])
 def test_signal_mid_run_leaves_a_complete_file(sig, ros_env, tmp_path):
-    from panto_sim.mcap_read import open_run
+    from panto_sim.recording.reader import open_run
 
     output = tmp_path / 'stopped.mcap'
     rate = 250.0  # steps per second of wall time
@@ -407,7 +407,7 @@ def test_signal_mid_run_leaves_a_complete_file(sig, ros_env, tmp_path):
 
 @pytest.mark.slow
 def test_sigkill_then_recover(ros_env, tmp_path):
-    from panto_sim.mcap_read import RunFileError, open_run
+    from panto_sim.recording.reader import RunFileError, open_run
 
     output = tmp_path / 'killed.mcap'
     fixed = tmp_path / 'fixed.mcap'
@@ -479,7 +479,7 @@ REPLAY_TOLERANCE_P99 = 0.005
 
 @pytest.mark.slow
 def test_replay_keeps_order_spacing_and_publishes_clock(recorded, ros_env):
-    from panto_sim.mcap_read import open_run
+    from panto_sim.recording.reader import open_run
 
     rate = 2.0
     recorded_force = open_run(recorded['path']).series('/contact_force')
@@ -558,7 +558,7 @@ def test_panto_run_recording_is_reproduced_rendered_and_reported(ros_env, tmp_pa
                             capture_output=True, text=True, timeout=300)
     assert result.returncode == 0, result.stdout + result.stderr
     path = tmp_path / 'ff.mcap'
-    from panto_sim.mcap_read import open_run
+    from panto_sim.recording.reader import open_run
 
     run = open_run(str(path))
     meta = run.run_metadata()

@@ -15,9 +15,9 @@ from rcl_interfaces.msg import ParameterType, ParameterValue
 from rcl_interfaces.srv import GetParameters, SetParameters
 
 from hil_helpers import TOPICS, Listener, finish, node_cmd, start_run, wait_all
-from panto_sim.feedforward_file import Feedforward, FeedforwardFileError, read_feedforward
-from panto_sim.integrator import simulate
-from panto_sim.params import default_parameter_file, load_parameters
+from panto_sim.formats.feedforward import Feedforward, FeedforwardFileError, read_feedforward
+from panto_sim.model.integrator import simulate
+from panto_sim.model.params import default_parameter_file, load_parameters
 
 REFERENCE_YAML = open(default_parameter_file(), encoding='utf-8').read()
 
@@ -47,7 +47,7 @@ def test_bad_parameter_file_is_refused_by_cli_and_node(case, tmp_path, spawn):
     text, name = BAD_FILES[case]
     path = tmp_path / 'bad.yaml'
     path.write_text(text)
-    cli = subprocess.run([sys.executable, '-m', 'panto_sim.cli', 'simulate', '--params',
+    cli = subprocess.run([sys.executable, '-m', 'panto_sim.cli.main', 'simulate', '--params',
                           str(path), '--out', str(tmp_path / 'run.csv')],
                          capture_output=True, text=True, timeout=120)
     output = cli.stdout + cli.stderr
@@ -258,9 +258,9 @@ def test_catenary_killed_mid_run(spawn, tmp_path, mode):
 
 def test_simulator_sigint_shuts_everything_down_and_finalizes_the_recording(tmp_path):
     """SIGINT to the simulator mid-run: all nodes exit, the MCAP is finalized."""
-    from panto_sim.mcap_read import open_run
+    from panto_sim.recording.reader import open_run
     env = dict(os.environ)
-    proc = subprocess.Popen([sys.executable, '-m', 'panto_sim.cli', 'run', '--dt', '0.001',
+    proc = subprocess.Popen([sys.executable, '-m', 'panto_sim.cli.main', 'run', '--dt', '0.001',
                              '--duration', '30', '--record', str(tmp_path), '--name', 'cut'],
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env)
     log = tmp_path / 'logs' / 'simulator.log'
@@ -312,8 +312,8 @@ def test_feedforward_file_errors_are_clear(tmp_path):
 @pytest.mark.slow
 def test_sixty_second_lockstep_run_with_recorder_loses_nothing(tmp_path):
     """60 s at dt = 1 ms with the recorder: every message of every topic is in the file."""
-    from panto_sim.mcap_read import open_run
-    result = subprocess.run([sys.executable, '-m', 'panto_sim.cli', 'run', '--dt', '0.001',
+    from panto_sim.recording.reader import open_run
+    result = subprocess.run([sys.executable, '-m', 'panto_sim.cli.main', 'run', '--dt', '0.001',
                              '--duration', '60', '--controller', 'pid', '--record',
                              str(tmp_path), '--name', 'long'],
                             capture_output=True, text=True, timeout=600)
@@ -331,13 +331,13 @@ def test_sixty_second_lockstep_run_with_recorder_loses_nothing(tmp_path):
 
 def test_two_runs_on_different_domains_do_not_interfere(tmp_path):
     """Two lockstep runs at once, different controllers and domains, each as if alone."""
-    from panto_sim.mcap_read import open_run
-    from panto_sim.orchestrate import allocate_domain
+    from panto_sim.recording.reader import open_run
+    from panto_sim.hil.orchestrate import allocate_domain
     (domain_a, lock_a), (domain_b, lock_b) = allocate_domain(), allocate_domain()
     runs = {}
     for name, controller, domain in (('a', 'none', domain_a), ('b', 'feedforward', domain_b)):
         runs[name] = subprocess.Popen(
-            [sys.executable, '-m', 'panto_sim.cli', 'run', '--controller', controller,
+            [sys.executable, '-m', 'panto_sim.cli.main', 'run', '--controller', controller,
              '--domain-id', str(domain), '--record', str(tmp_path / name), '--name', 'run'],
             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     for name, proc in runs.items():
@@ -360,10 +360,10 @@ def test_two_runs_on_different_domains_do_not_interfere(tmp_path):
 
 def test_panto_run_survives_a_killed_controller_and_records_it(tmp_path):
     """Through `panto run`: the controller dies mid-run, the run and its recording complete."""
-    from panto_sim.mcap_read import open_run
+    from panto_sim.recording.reader import open_run
     ff = tmp_path / 'ff.csv'
     Feedforward(dt=0.001, u=ramp(np.arange(5000))).write(str(ff))
-    proc = subprocess.Popen([sys.executable, '-m', 'panto_sim.cli', 'run', '--dt', '0.001',
+    proc = subprocess.Popen([sys.executable, '-m', 'panto_sim.cli.main', 'run', '--dt', '0.001',
                              '--duration', '5', '--controller', 'feedforward', '--feedforward',
                              str(ff), '--command-timeout', '0.3', '--record', str(tmp_path),
                              '--name', 'cut'],

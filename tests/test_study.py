@@ -7,15 +7,15 @@ import sys
 
 import numpy as np
 
-from panto_sim.feedforward_file import read_feedforward
-from panto_sim.integrator import simulate
-from panto_sim.mcap_read import open_run
-from panto_sim.params import load_parameters
+from panto_sim.formats.feedforward import read_feedforward
+from panto_sim.model.integrator import simulate
+from panto_sim.recording.reader import open_run
+from panto_sim.model.params import load_parameters
 
 
 def test_study_runs_the_paper_study_end_to_end(tmp_path):
     out = tmp_path / 'study'
-    result = subprocess.run([sys.executable, '-m', 'panto_sim.cli', 'study', '--out', str(out)],
+    result = subprocess.run([sys.executable, '-m', 'panto_sim.cli.main', 'study', '--out', str(out)],
                             capture_output=True, text=True, timeout=600)
     assert result.returncode == 0, result.stdout + result.stderr
     assert f'output folder: {out}' in result.stdout
@@ -23,7 +23,7 @@ def test_study_runs_the_paper_study_end_to_end(tmp_path):
                  'comparison.rrd', 'report.txt', 'study_force.png', 'study_histogram.png'):
         assert (out / name).stat().st_size > 0, name
     params = load_parameters()
-    from panto_sim.feedforward_file import reference_feedforward_file
+    from panto_sim.formats.feedforward import reference_feedforward_file
     u = read_feedforward(reference_feedforward_file()).u[:params.steps]
     expected = {'uncontrolled': simulate(params).contact_force,
                 'controlled': simulate(params, u=u).contact_force}

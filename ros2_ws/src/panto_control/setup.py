@@ -32,8 +32,10 @@ setup(
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
-            'feedforward = panto_control.feedforward_node:main',
-            'contact_force_pid = panto_control.contact_force_pid_node:main',
+            'feedforward = panto_control.nodes.feedforward:main',
+            'contact_force_pid = panto_control.nodes.contact_force_pid:main',
         ],
+        'panto.commands': [f'{name} = panto_control.cli.{name}' for name in (
+            'study', 'optimize', 'compare')],
     },
 )

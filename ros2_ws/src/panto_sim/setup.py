@@ -32,10 +32,13 @@ setup(
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
-            'simulator = panto_sim.simulator_node:main',
-            'catenary = panto_sim.catenary_node:main',
-            'recorder = panto_sim.recorder_node:main',
-            'replay = panto_sim.replay_node:main',
+            'simulator = panto_sim.nodes.simulator:main',
+            'catenary = panto_sim.nodes.catenary:main',
+            'recorder = panto_sim.nodes.recorder:main',
+            'replay = panto_sim.nodes.replay:main',
         ],
+        # the panto command line (panto_sim.cli.main) is assembled from this group
+        'panto.commands': [f'{name} = panto_sim.cli.{name}' for name in (
+            'smoke', 'simulate', 'run', 'replay', 'resimulate', 'rrd', 'report', 'recover')],
     },
 )

@@ -1,0 +1,241 @@
+"""``panto compare``: uncontrolled vs feedforward-controlled runs, the paper's Tables 2-3, Figs.
+
+Simulates the model without control and with a feedforward file (default: the shipped
+reference ``panto_control/config/feedforward_reference.csv``) on the file's grid, prints the
+analogues of the paper's Table 2 (contact-force mean and standard deviation, eq. 93) next to
+the paper's values and of Table 3 (mean and standard deviation of every state variable), and
+writes PNG figures analogous to Figs. 3-11 (each coordinate, velocity and the contact force,
+(a) uncontrolled, (b) controlled) and Fig. 13 ((a) cost convergence, (b) u*(t)).
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+
+from panto_sim.cli.common import CliError, add_params
+
+NAME = 'compare'
+ORDER = 96
+HELP = ('simulate uncontrolled vs feedforward-controlled motion; print the Table 2/3 analogues '
+        'and write the Fig. 3-11 and 13 analogues')
+
+#: The paper's Table 2 (contact force [N]) and eq. (93) percentages.
+PAPER_TABLE2 = {'mean_u': -29.570, 'std_u': 15.602, 'mean_c': -29.876, 'std_c': 2.798,
+                'mu_F': 1.036, 'lambda_F': 82.064}
+#: Figure number, state index, file stem, axis label and title of the Figs. 3-10 analogues.
+STATE_FIGURES = (
+    (3, 0, 'theta1', r'$\theta_1$ (rad)', 'Thrust rod angle'),
+    (4, 4, 'theta1_dot', r'd$\theta_1$/dt (rad/s)', 'Thrust rod angular velocity'),
+    (5, 1, 'theta2', r'$\theta_2$ (rad)', 'Crank angle'),
+    (6, 5, 'theta2_dot', r'd$\theta_2$/dt (rad/s)', 'Crank angular velocity'),
+    (7, 2, 'theta3', r'$\theta_3$ (rad)', 'Lower arm angle'),
+    (8, 6, 'theta3_dot', r'd$\theta_3$/dt (rad/s)', 'Lower arm angular velocity'),
+    (9, 3, 'x', 'x (m)', 'Pan-head displacement'),
+    (10, 7, 'x_dot', 'dx/dt (m/s)', 'Pan-head velocity'),
+)
+#: Refinement of the intersample check (same zero-order-hold u on a finer grid).
+FINE_FACTOR = 10
+
+
+def register(subparsers):
+    parser = subparsers.add_parser(NAME, help=HELP, description=HELP)
+    parser.add_argument('--feedforward', metavar='FILE', default=None,
+                        help='feedforward t,u file (default: the shipped reference '
+                             'panto_control/config/feedforward_reference.csv)')
+    add_params(parser)
+    parser.add_argument('--out-dir', metavar='DIR', default='panto_compare',
+                        help='directory of the PNG figures (default: ./panto_compare)')
+    parser.add_argument('--no-figures', action='store_true', help='print the tables only')
+    parser.set_defaults(func=run)
+    return parser
+
+
+def _percent(before, after):
+    """(before - after) / before in percent (eq. 93, lambda_F)."""
+    return 100.0 * (before - after) / before if before != 0.0 else float('nan')
+
+
+def _mean_percent(before, after):
+    """mu_F of eq. (93) with the paper's printed sign, (after - before) / before in percent.
+
+    Eq. (93) as printed gives -1.035 % with the paper's Table 2 means; the paper reports
+    +1.036 %, which this sign reproduces (see :attr:`panto_control.design.Design.mean_change`).
+    """
+    return 100.0 * (after - before) / before if before != 0.0 else float('nan')
+
+
+def simulate_pair(feedforward, params):
+    """Uncontrolled and controlled Trajectory on the feedforward's grid and horizon."""
+    from panto_sim.model.integrator import simulate
+
+    params = params.replace(dt=feedforward.dt, duration=feedforward.horizon)
+    uncontrolled = simulate(params)
+    controlled = simulate(params, u=feedforward.u)
+    return params, uncontrolled, controlled
+
+
+def table2(unc, con, fine=None):
+    """Lines of the Table 2 analogue (our run next to the paper)."""
+    fu, fc = unc.contact_force, con.contact_force
+    ours = {'mean_u': fu.mean(), 'std_u': fu.std(), 'mean_c': fc.mean(), 'std_c': fc.std()}
+    ours['mu_F'] = _mean_percent(ours['mean_u'], ours['mean_c'])
+    ours['lambda_F'] = _percent(ours['std_u'], ours['std_c'])
+    p = PAPER_TABLE2
+    lines = [
+        'Table 2 analogue - contact force F (eq. 88) at the N+1 grid nodes, population std',
+        f'{"":28s}{"this run":>14s}{"paper":>14s}',
+        f'{"uncontrolled mean [N]":28s}{ours["mean_u"]:14.3f}{p["mean_u"]:14.3f}',
+        f'{"uncontrolled std [N]":28s}{ours["std_u"]:14.3f}{p["std_u"]:14.3f}',
+        f'{"controlled mean [N]":28s}{ours["mean_c"]:14.3f}{p["mean_c"]:14.3f}',
+        f'{"controlled std [N]":28s}{ours["std_c"]:14.3f}{p["std_c"]:14.3f}',
+        f'{"mu_F (eq. 93) [%]":28s}{ours["mu_F"]:14.3f}{p["mu_F"]:14.3f}',
+        f'{"lambda_F (eq. 93) [%]":28s}{ours["lambda_F"]:14.3f}{p["lambda_F"]:14.3f}',
+    ]
+    inner_u, inner_c = fu[:-1].std(), fc[:-1].std()
+    lines.append(f'  without the final node t = T (end-artifact check; unpenalized by the '
+                 f'left rule): std '
+                 f'{inner_u:.3f} -> {inner_c:.3f} N, lambda_F = '
+                 f'{_percent(inner_u, inner_c):.3f} %')
+    if fine is not None:
+        ffu, ffc = fine[0].contact_force, fine[1].contact_force
+        lines.append(f'  intersample check (same zero-order-hold u, dt/{FINE_FACTOR}): std '
+                     f'{ffu.std():.3f} -> {ffc.std():.3f} N, lambda_F = '
+                     f'{_percent(ffu.std(), ffc.std()):.3f} %, mean {ffu.mean():.3f} -> '
+                     f'{ffc.mean():.3f} N')
+    return lines, ours
+
+
+def table3(unc, con):
+    """Lines of the Table 3 analogue: mean and std of every state variable."""
+    from panto_control.ocp.problem import STATE_NAMES, STATE_UNITS
+
+    lines = ['Table 3 analogue - state variables (the paper\'s Table 3 values are not in the '
+             'spec text); mu % as eq. (93), n/a where |mean| < std',
+             f'{"variable":18s}{"mean unc.":>12s}{"mean ctrl.":>12s}{"mu %":>10s}'
+             f'{"std unc.":>12s}{"std ctrl.":>12s}{"reduct. %":>10s}']
+    rows = []
+    for i, (name, unit) in enumerate(zip(STATE_NAMES, STATE_UNITS)):
+        mu, mc = unc.z[:, i].mean(), con.z[:, i].mean()
+        su, sc = unc.z[:, i].std(), con.z[:, i].std()
+        rows.append((name, mu, mc, su, sc))
+        # A mean smaller than the std (the velocities: ~0) makes the percentage noise.
+        mean_pct = f'{_mean_percent(mu, mc):10.3f}' if abs(mu) > su else f'{"n/a":>10s}'
+        lines.append(f'{name + " [" + unit + "]":18s}{mu:12.5g}{mc:12.5g}{mean_pct}'
+                     f'{su:12.5g}{sc:12.5g}{_percent(su, sc):10.3f}')
+    return lines, rows
+
+
+def write_figures(out_dir, unc, con, feedforward, history):
+    """PNG analogues of Figs. 3-11 and 13; returns the written paths."""
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+
+    os.makedirs(out_dir, exist_ok=True)
+    paths = []
+
+    def pair(number, stem, label, title, y_unc, y_con):
+        fig, axes = plt.subplots(1, 2, figsize=(10, 3.6), sharey=True)
+        for ax, t, y, sub in ((axes[0], unc.t, y_unc, '(a) Uncontrolled motion'),
+                              (axes[1], con.t, y_con, '(b) Controlled motion')):
+            ax.plot(t, y, lw=0.9)
+            ax.set_xlabel('t (s)')
+            ax.set_title(sub, fontsize=10)
+            ax.grid(True, alpha=0.3)
+        axes[0].set_ylabel(label)
+        fig.suptitle(f'Fig. {number} analogue: {title}')
+        fig.tight_layout()
+        path = os.path.join(out_dir, f'fig{number:02d}_{stem}.png')
+        fig.savefig(path, dpi=110)
+        plt.close(fig)
+        paths.append(path)
+
+    for number, index, stem, label, title in STATE_FIGURES:
+        pair(number, stem, label, title, unc.z[:, index], con.z[:, index])
+    pair(11, 'contact_force', 'F (N)', 'Pantograph/catenary contact force',
+         unc.contact_force, con.contact_force)
+
+    fig, axes = plt.subplots(1, 2, figsize=(10, 3.6))
+    if history is not None:
+        axes[0].semilogy(history[:, 0], history[:, 1], marker='.', ms=3, lw=0.9)
+        axes[0].set_xlabel('iteration')
+        axes[0].set_ylabel('cost J')
+    else:
+        axes[0].text(0.5, 0.5, 'no cost history file', ha='center', va='center',
+                     transform=axes[0].transAxes)
+    axes[0].set_title('(a) Cost functional convergence', fontsize=10)
+    axes[0].grid(True, which='both', alpha=0.3)
+    axes[1].step(feedforward.t, feedforward.u, where='post', lw=0.9)
+    axes[1].set_xlabel('t (s)')
+    axes[1].set_ylabel('u* (N)')
+    axes[1].set_title('(b) Optimal feedforward control', fontsize=10)
+    axes[1].grid(True, alpha=0.3)
+    fig.suptitle('Fig. 13 analogue: control optimization')
+    fig.tight_layout()
+    path = os.path.join(out_dir, 'fig13_optimization.png')
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    paths.append(path)
+    return paths
+
+
+def _load(args):
+    from panto_sim.formats.feedforward import FeedforwardFileError, read_feedforward
+    from panto_sim.model.params import ParameterError, load_parameters
+
+    from panto_control.ocp.problem import default_reference_file
+
+    path = args.feedforward or default_reference_file()
+    try:
+        feedforward = read_feedforward(path)
+    except FeedforwardFileError as exc:
+        raise CliError(str(exc)) from None
+    try:
+        params = load_parameters(args.params)
+    except ParameterError as exc:
+        raise CliError(str(exc)) from None
+    return path, feedforward, params
+
+
+def run(args):
+    from panto_control.ocp.design import history_path, read_history
+
+    path, feedforward, params = _load(args)
+    import numpy as np
+    from panto_sim.model.integrator import SimulationError, simulate
+
+    try:
+        params, unc, con = simulate_pair(feedforward, params)
+        fine_params = params.replace(dt=feedforward.dt / FINE_FACTOR)
+        fine = (simulate(fine_params),
+                simulate(fine_params, u=np.repeat(feedforward.u, FINE_FACTOR)))
+    except SimulationError as exc:
+        raise CliError(str(exc)) from None
+    meta = feedforward.metadata
+    digest = meta.get('parameters_digest')
+    print(f'feedforward {path}: {feedforward.steps} steps of {feedforward.dt:g} s '
+          f'(J = {meta.get("final_cost", float("nan")):.4f}, '
+          f'{meta.get("iterations", "?")} iterations, converged {meta.get("converged", "?")})')
+    if digest and digest != params.digest():
+        print(f'panto {NAME}: warning: the feedforward was optimized for parameter set '
+              f'{digest}, simulating {params.digest()}', file=sys.stderr)
+    lines2, _ = table2(unc, con, fine)
+    lines3, _ = table3(unc, con)
+    print('\n'.join(lines2))
+    print()
+    print('\n'.join(lines3))
+    if args.no_figures:
+        return 0
+    hist_name = meta.get('history_file')
+    hist_file = (os.path.join(os.path.dirname(os.path.abspath(path)), hist_name) if hist_name
+                 else history_path(path))
+    history = read_history(hist_file)
+    try:
+        paths = write_figures(args.out_dir, unc, con, feedforward, history)
+    except OSError as exc:
+        raise CliError(f'cannot write figures to {args.out_dir!r}: '
+                       f'{exc.strerror or exc}') from None
+    print(f'\nwrote {len(paths)} figures to {args.out_dir}/ '
+          f'({", ".join(os.path.basename(p) for p in paths)})')
+    return 0

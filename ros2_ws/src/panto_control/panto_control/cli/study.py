@@ -1,0 +1,130 @@
+"""``panto study``: the paper's study end to end (the README's run command).
+
+1. the uncontrolled lockstep run through the real node set, recorded to MCAP;
+2. the same with the optimal feedforward controller (the shipped reference, or a fresh one
+   with ``--optimize``);
+3. both rendered headlessly to Rerun ``.rrd`` (each alone and overlaid);
+4. the comparison report (ours next to the paper's Table 2) with PNG plots;
+all under one output folder, named at the end.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import time
+
+from panto_sim.cli.common import CliError
+
+NAME = 'study'
+ORDER = 10
+HELP = 'run the paper\'s study end to end: uncontrolled vs optimal feedforward (main job)'
+STAGES = ('uncontrolled run', 'controlled run', 'Rerun .rrd', 'report')
+
+
+def register(subparsers):
+    parser = subparsers.add_parser(NAME, help=HELP, description=HELP)
+    parser.add_argument('--out', metavar='DIR', default=None,
+                        help='output folder (default: runs/study_<date>_<time>)')
+    parser.add_argument('--params', metavar='FILE', default=None,
+                        help='ROS 2 parameter file (default: the reference set)')
+    parser.add_argument('--feedforward', metavar='FILE', default=None,
+                        help='feedforward CSV (default: the shipped reference)')
+    parser.add_argument('--optimize', action='store_true',
+                        help='compute the optimal feedforward first (scripts/panto optimize)')
+    parser.set_defaults(func=run)
+    return parser
+
+
+class _Progress:
+    """One line per stage with elapsed time: '[2/4] controlled run ... done (3.1 s)'."""
+
+    def __init__(self, total):
+        self.total, self.index, self.start = total, 0, time.perf_counter()
+
+    def stage(self, text):
+        self.index += 1
+        self.t0 = time.perf_counter()
+        print(f'[{self.index}/{self.total}] {text} ...', flush=True)
+
+    def done(self, text=''):
+        print(f'      done in {time.perf_counter() - self.t0:.1f} s{": " + text if text else ""}',
+              flush=True)
+
+
+def _optimize(args, out_dir):
+    """``panto optimize`` into the output folder; returns the feedforward path."""
+    path = os.path.join(out_dir, 'feedforward.csv')
+    cmd = [sys.executable, '-m', 'panto_sim.cli.main', 'optimize', '--out', path]
+    if args.params:
+        cmd += ['--params', args.params]
+    if subprocess.run(cmd).returncode != 0:
+        raise ValueError('the feedforward optimization failed (see above)')
+    return path
+
+
+def run(args):
+    from panto_sim.formats.feedforward import read_feedforward
+    from panto_sim.recording.reader import open_run
+    from panto_sim.hil.orchestrate import OrchestrationError, RunConfig, feedforward_path
+    from panto_sim.hil.orchestrate import run as run_nodes
+    from panto_sim.model.params import load_parameters
+    from panto_sim.report.rrd import render
+    from panto_sim.report.stats import force_stats, format_comparison, format_stats, write_plots
+
+    out_dir = os.path.abspath(args.out or os.path.join(
+        'runs', time.strftime('study_%Y%m%d_%H%M%S')))
+    os.makedirs(out_dir, exist_ok=True)
+    try:
+        params = load_parameters(args.params)
+        progress = _Progress(len(STAGES) + (1 if args.optimize else 0))
+        feedforward = args.feedforward
+        if args.optimize:
+            progress.stage('optimal feedforward (adjoint nonlinear CG)')
+            feedforward = _optimize(args, out_dir)
+            progress.done(feedforward)
+        cfg = RunConfig(mode='lockstep', params_file=args.params, record_dir=out_dir,
+                        feedforward_file=feedforward)
+        read_feedforward(feedforward_path(cfg)).check_fits(params.dt, params.duration)
+    except (ValueError, OSError) as exc:
+        raise CliError(str(exc)) from None
+    recordings = {}
+    try:
+        for name, controller in (('uncontrolled', 'none'), ('controlled', 'feedforward')):
+            progress.stage(f'{name} lockstep run ({params.steps} steps of {params.dt:g} s, '
+                           f'controller {controller}), recorded to MCAP')
+            cfg.controller, cfg.record_name = controller, name
+            cfg.log_dir = os.path.join(out_dir, 'logs', name)
+            result = run_nodes(cfg)
+            recordings[name] = result.recording
+            progress.done(result.recording)
+    except OrchestrationError as exc:
+        raise CliError(str(exc), code=1) from None
+    progress.stage('rendering to Rerun .rrd (headless)')
+    rrds = []
+    for name, path in recordings.items():
+        rrds.append(render(path, os.path.join(out_dir, f'{name}.rrd'))['output'])
+    rrds.append(render(recordings['controlled'], os.path.join(out_dir, 'comparison.rrd'),
+                       compare_path=recordings['uncontrolled'])['output'])
+    progress.done(', '.join(os.path.basename(p) for p in rrds))
+    progress.stage('comparison report')
+    forces = {name: open_run(path).contact_force() for name, path in recordings.items()}
+    stats = {name: force_stats(f['force']) for name, f in forces.items()}
+    lines = format_stats('uncontrolled (node set, lockstep)', stats['uncontrolled'])
+    lines += format_stats('optimal feedforward (node set, lockstep)', stats['controlled'])
+    lines += ['', 'eq. (93), ours next to the paper\'s Table 2:']
+    lines += format_comparison(stats['uncontrolled'], stats['controlled'])
+    plots = write_plots(os.path.join(out_dir, 'study'),
+                        [(name, f['t'], f['force']) for name, f in forces.items()])
+    report = '\n'.join(lines)
+    with open(os.path.join(out_dir, 'report.txt'), 'w', encoding='utf-8') as stream:
+        stream.write(report + '\n')
+    progress.done()
+    print()
+    print(report)
+    print()
+    print(f'plots: {", ".join(os.path.basename(p) for p in plots)}')
+    print(f'open the runs with: rerun {os.path.join(out_dir, "comparison.rrd")}')
+    print(f'output folder: {out_dir}')
+    return 0

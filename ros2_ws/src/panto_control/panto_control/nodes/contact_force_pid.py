@@ -1,0 +1,71 @@
+"""``panto_control contact_force_pid``: example external feedback controller.
+
+The template for your own controller, in any language that can build ``panto_msgs``:
+
+1. subscribe ``/contact_force`` (``panto_msgs/ContactForce``, reliable, keep last 5000);
+2. for each message compute u from F;
+3. publish ``/pantograph/command`` (``panto_msgs/ActuatorCommand``) with the SAME
+   ``header.stamp`` (and ``step``) as the contact force you answer.
+
+In lockstep mode the simulator waits for that command and applies it over the step that
+starts at the stamp, i.e. the command computed from F(t_k) acts on [t_k, t_k + dt).
+"""
+
+from __future__ import annotations
+
+import sys
+from panto_msgs.msg import ActuatorCommand, ContactForce
+from rclpy.node import Node
+
+from panto_sim.ros.node_main import run_node
+from panto_sim.model.params import PantographParameters
+from panto_sim.ros.qos import COMMAND_TOPIC, CONTACT_FORCE_TOPIC, STREAM_QOS
+from panto_sim.ros.parameters import check_unknown, declare, declare_model_parameters
+
+from panto_control.controllers.pid import MAX_STABLE_DT, ContactForcePid
+
+PID_PARAMETERS = ('kp', 'ki', 'kd', 'setpoint', 'u_max')
+
+
+class ContactForcePidNode(Node):
+    """Answers every contact force with a PID command."""
+
+    def __init__(self):
+        super().__init__('contact_force_pid')
+        grid = PantographParameters().replace(**declare_model_parameters(self, ('dt',)))
+        defaults = ContactForcePid()
+        self.law = ContactForcePid(
+            kp=declare(self, 'kp', defaults.kp, 'proportional gain [N/N]'),
+            ki=declare(self, 'ki', defaults.ki, 'integral gain [1/s]'),
+            kd=declare(self, 'kd', defaults.kd, 'derivative gain [s]'),
+            setpoint=declare(self, 'setpoint', defaults.setpoint,
+                             'contact force set point F_ref [N]'),
+            u_max=declare(self, 'u_max', defaults.u_max, 'command limit [N]',
+                          float_range=(0.0, 1e9)),
+            dt=grid.dt)
+        check_unknown(self, PID_PARAMETERS)
+        if grid.dt > MAX_STABLE_DT:
+            self.get_logger().warn(f'dt = {grid.dt:g} s: the PID acts one step late; its '
+                                   f'gains are meant for dt <= {MAX_STABLE_DT:g} s')
+        self.answered = 0
+        self.pub = self.create_publisher(ActuatorCommand, COMMAND_TOPIC, STREAM_QOS)
+        self.create_subscription(ContactForce, CONTACT_FORCE_TOPIC, self._on_force,
+                                 STREAM_QOS)
+
+    def _on_force(self, msg: ContactForce):
+        command = ActuatorCommand()
+        command.header.stamp = msg.header.stamp
+        command.step = msg.step
+        command.force = self.law.update(msg.force)
+        self.pub.publish(command)
+        self.answered += 1
+
+
+def main(args=None):
+    run_node(ContactForcePidNode, 'contact_force_pid', args=args,
+             on_exit=lambda node: print(
+                 f'[contact_force_pid] answered {node.answered} contact forces', file=sys.stderr))
+
+
+if __name__ == '__main__':
+    main()

@@ -1,0 +1,66 @@
+"""``panto_control feedforward``: plays the offline optimal feedforward u*(t) into the plant.
+
+Loads the feedforward file (parameter ``feedforward_file``; default the shipped
+``config/feedforward_reference.csv`` made by ``scripts/panto optimize``) and, on every
+``/clock`` tick t_k of the simulator, publishes ``/pantograph/command`` for the steps up to
+k + ``lookahead`` not yet published, each stamped with its step time and u looked up on the
+file's grid (zero-order hold). Refuses to start if the file is missing or malformed or its
+dt/horizon do not fit the simulator's ``dt`` and ``duration``.
+"""
+
+from __future__ import annotations
+
+import sys
+from panto_msgs.msg import ActuatorCommand
+from rosgraph_msgs.msg import Clock
+from rclpy.node import Node
+
+from panto_sim.formats.feedforward import read_feedforward, reference_feedforward_file
+from panto_sim.hil.core import TickFollower, stamp_of_step
+from panto_sim.ros.node_main import run_node
+from panto_sim.model.params import PantographParameters
+from panto_sim.ros.qos import CLOCK_TICK_QOS, CLOCK_TOPIC, COMMAND_TOPIC, STREAM_QOS
+from panto_sim.ros.parameters import check_unknown, declare, declare_model_parameters
+
+
+class FeedforwardNode(Node):
+    """Publishes the command of every simulator step from an offline feedforward file."""
+
+    def __init__(self):
+        super().__init__('feedforward')
+        values = declare_model_parameters(self, ('dt', 'duration'))
+        grid = PantographParameters().replace(**values)
+        path = declare(self, 'feedforward_file', '', 'offline feedforward t,u CSV '
+                       '(default: the shipped feedforward_reference.csv)', read_only=True)
+        self.lookahead = declare(self, 'lookahead', 10, 'steps published ahead of the '
+                                 'simulation clock [-]', read_only=True, int_range=(0, 1000))
+        check_unknown(self, ('feedforward_file', 'lookahead'))
+        self.path = path or reference_feedforward_file()
+        self.feedforward = read_feedforward(self.path)          # FeedforwardFileError
+        self.feedforward.check_fits(grid.dt, grid.duration)
+        self.dt = grid.dt
+        self.steps = grid.steps
+        self.follower = TickFollower(self.dt, self.steps, self.lookahead)
+        self.pub = self.create_publisher(ActuatorCommand, COMMAND_TOPIC, STREAM_QOS)
+        self.create_subscription(Clock, CLOCK_TOPIC, self._on_clock, CLOCK_TICK_QOS)
+        self.get_logger().info(f'feedforward {self.path}: {self.feedforward.steps} steps of '
+                               f'{self.feedforward.dt:g} s')
+
+    def _on_clock(self, msg: Clock):
+        for k in self.follower.steps_for_tick(msg.clock.sec * 1_000_000_000
+                                              + msg.clock.nanosec):
+            command = ActuatorCommand()
+            command.header.stamp.sec, command.header.stamp.nanosec = stamp_of_step(k, self.dt)
+            command.step = k
+            command.force = self.feedforward.value_at_step(k)
+            self.pub.publish(command)
+
+
+def main(args=None):
+    run_node(FeedforwardNode, 'feedforward', args=args,
+             on_exit=lambda node: print(f'[feedforward] published {node.follower.published} '
+                                        'commands', file=sys.stderr))
+
+
+if __name__ == '__main__':
+    main()

@@ -1,0 +1,138 @@
+"""Feedforward synthesis (paper Sect. 6.4): problem set-up, optimization and the file.
+
+Glue used by ``scripts/panto optimize``, ``scripts/bench_optimize`` and the tests; ROS-free.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+
+import numpy as np
+
+from panto_control.ocp.problem import FeedforwardConfig, PantographOCP
+from panto_control.ocp.optimizer import OptimizationResult, minimize
+
+#: Suffix of the cost-history file written next to a feedforward file.
+HISTORY_SUFFIX = '_history.csv'
+
+
+@dataclass
+class Design:
+    """An optimized feedforward with its problem and summary statistics.
+
+    Attributes
+    ----------
+    problem : PantographOCP
+    result : OptimizationResult
+    initial : dict
+        :meth:`PantographOCP.evaluate` at u^0 (cost parts, F_mean, F_std [N]).
+    final : dict
+        The same at u*.
+    """
+
+    problem: PantographOCP
+    result: OptimizationResult
+    initial: dict
+    final: dict
+
+    @property
+    def std_reduction(self) -> float:
+        """lambda_F of eq. (93): (std_u - std_c) / std_u (u^0 = 0 is the uncontrolled run)."""
+        return (self.initial['F_std'] - self.final['F_std']) / self.initial['F_std']
+
+    @property
+    def mean_change(self) -> float:
+        """mu_F of eq. (93) with the paper's printed sign: (mean_c - mean_u) / mean_u.
+
+        Eq. (93) as printed, (mean_u - mean_c) / mean_u, gives -1.035 % with the paper's own
+        Table 2 means, which it reports as +1.036 %; this sign reproduces the reported value
+        (positive = the mean grew in magnitude, toward F~ = -30 N here).
+        """
+        return (self.final['F_mean'] - self.initial['F_mean']) / self.initial['F_mean']
+
+
+def optimize_feedforward(params, config: FeedforwardConfig, progress=False,
+                         problem: PantographOCP | None = None) -> Design:
+    """Set up the problem of ``config`` on ``params`` and minimize it from u^0.
+
+    Parameters
+    ----------
+    params : panto_sim.params.PantographParameters
+    config : FeedforwardConfig
+    progress : bool or None
+        tqdm progress bar (None: on a terminal only).
+    problem : PantographOCP, optional
+        Reuse an existing problem (e.g. already compiled/warmed up).
+
+    Returns
+    -------
+    Design
+    """
+    problem = problem or PantographOCP(params, config)
+    u0 = problem.initial_guess()
+    initial = problem.evaluate(u0)
+    result = minimize(problem, u0, config.optimizer, progress=progress)
+    final = problem.evaluate(result.u)
+    return Design(problem=problem, result=result, initial=initial, final=final)
+
+
+def history_path(feedforward_path: str) -> str:
+    """``<dir>/<stem>_history.csv`` for ``<dir>/<stem>.csv``."""
+    stem, _ = os.path.splitext(feedforward_path)
+    return stem + HISTORY_SUFFIX
+
+
+def feedforward_metadata(design: Design, params_source: str, config_source: str,
+                         history_file: str | None) -> dict:
+    """JSON metadata of the feedforward file (machine independent: no times, no paths)."""
+    res, cfg = design.result, design.problem.config
+    return {
+        'generator': 'panto optimize (panto_control adjoint nonlinear CG)',
+        'parameters_digest': design.problem.params.digest(),
+        'parameters_file': os.path.basename(params_source),
+        'config_file': os.path.basename(config_source),
+        'horizon': cfg.horizon,
+        'weights': cfg.weights_dict(),
+        'optimizer': cfg.optimizer.to_dict(),
+        'initial_cost': design.initial['J'],
+        'final_cost': res.cost,
+        'iterations': res.iterations,
+        'converged': res.converged,
+        'stop_reason': res.message,
+        'gradient_norm': res.grad_norm,
+        'initial_gradient_norm': res.history[0]['grad_norm'],
+        'cost_history_length': len(res.history),
+        'history_file': os.path.basename(history_file) if history_file else None,
+        'contact_force_uncontrolled': {'mean': design.initial['F_mean'],
+                                       'std': design.initial['F_std']},
+        'contact_force_controlled': {'mean': design.final['F_mean'],
+                                     'std': design.final['F_std']},
+        'std_reduction': design.std_reduction,
+        'mean_change': design.mean_change,
+    }
+
+
+def write_design(design: Design, path: str, params_source: str, config_source: str):
+    """Write the feedforward file and its cost history next to it; returns both paths."""
+    from panto_sim.formats.feedforward import Feedforward
+
+    directory = os.path.dirname(os.path.abspath(path))
+    os.makedirs(directory, exist_ok=True)
+    hist = history_path(path)
+    design.result.write_history(hist)
+    meta = feedforward_metadata(design, params_source, config_source, hist)
+    Feedforward(dt=design.problem.dt, u=np.asarray(design.result.u, dtype=float),
+                metadata=meta).write(path)
+    return path, hist
+
+
+def read_history(path: str) -> np.ndarray | None:
+    """The history table (iteration, cost, grad_norm, alpha, evaluations, restart) or None."""
+    if not path or not os.path.isfile(path):
+        return None
+    try:
+        table = np.loadtxt(path, delimiter=',', skiprows=1, ndmin=2)
+    except ValueError:
+        return None
+    return table if table.shape[1] >= 3 else None

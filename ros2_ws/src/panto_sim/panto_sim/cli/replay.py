@@ -1,0 +1,39 @@
+"""``panto replay RUN.mcap``: republish a recorded run with its timing (like ros2 bag play).
+
+Runs the ``panto_sim replay`` node in this process; see :mod:`panto_sim.replay_node`.
+"""
+
+from __future__ import annotations
+
+NAME = 'replay'
+ORDER = 50
+HELP = 'republish a recorded run with its original timing (scaled), optionally with /clock'
+
+
+def register(subparsers):
+    parser = subparsers.add_parser(NAME, help=HELP, description=__doc__.split('\n\n')[0])
+    parser.add_argument('run', metavar='RUN.mcap', help='recorded run')
+    parser.add_argument('--rate', type=float, default=1.0, metavar='R',
+                        help='speed factor (default: %(default)s = recorded timing)')
+    parser.add_argument('--topics', nargs='+', metavar='TOPIC', default=None,
+                        help='replay only these topics (default: all recorded)')
+    parser.add_argument('--clock', action='store_true',
+                        help='publish /clock with the replayed simulation time')
+    parser.add_argument('--delay', type=float, default=0.5, metavar='S',
+                        help='wait before the first message, for discovery (default: '
+                             '%(default)s s)')
+    parser.add_argument('--wait-for-subscribers', type=int, default=0, metavar='N',
+                        help='first wait (up to 30 s) until every topic has N subscribers')
+    parser.set_defaults(func=run)
+    return parser
+
+
+def run(args):
+    from panto_sim.nodes.replay import run_replay
+
+    overrides = {'file': args.run, 'rate': float(args.rate), 'clock': bool(args.clock),
+                 'delay': float(args.delay),
+                 'wait_for_subscribers': int(args.wait_for_subscribers)}
+    if args.topics:
+        overrides['topics'] = list(args.topics)
+    return run_replay(None, **overrides)

@@ -1,0 +1,68 @@
+"""``panto simulate``: offline run of the model to a CSV file (one row per step)."""
+
+from __future__ import annotations
+
+from panto_sim.cli.common import CliError, add_feedforward, add_grid, add_params
+
+NAME = 'simulate'
+ORDER = 30
+HELP = 'integrate the model offline (RK4 + coordinate partitioning) and write a CSV'
+
+
+def register(subparsers):
+    parser = subparsers.add_parser(NAME, help=HELP, description=HELP)
+    add_params(parser)
+    add_grid(parser)
+    add_feedforward(parser, default='none: u = 0; held over each step')
+    parser.add_argument('--out', metavar='RUN.csv', required=True, help='output CSV')
+    parser.set_defaults(func=run)
+    return parser
+
+
+def run_simulation(args):
+    """Load inputs, integrate, return the Trajectory (raises CliError on bad input)."""
+    import numpy as np
+
+    from panto_sim.formats.feedforward import FeedforwardFileError, read_feedforward
+    from panto_sim.model.integrator import SimulationError, simulate
+    from panto_sim.model.params import ParameterError, load_parameters
+
+    try:
+        params = load_parameters(args.params, dt=args.dt, duration=args.duration)
+    except ParameterError as exc:
+        raise CliError(str(exc)) from None
+    steps = params.steps
+    u = np.zeros(steps)
+    if args.feedforward:
+        try:
+            feedforward = read_feedforward(args.feedforward)
+            feedforward.check_fits(params.dt, params.duration)
+        except FeedforwardFileError as exc:
+            raise CliError(str(exc)) from None
+        u = feedforward.u[:steps].copy()
+    try:
+        return simulate(params, u=u)
+    except SimulationError as exc:
+        raise CliError(str(exc), code=1) from None
+
+
+def run(args):
+    import os
+
+    from panto_sim.cli.common import check_writable
+    from panto_sim.model.params import default_parameter_file
+
+    out = check_writable(args.out)
+    trajectory = run_simulation(args)
+    try:
+        os.makedirs(os.path.dirname(out), exist_ok=True)
+        trajectory.write_csv(out)
+    except OSError as exc:
+        raise CliError(f'cannot write {out}: {exc.strerror or exc}') from None
+    force = trajectory.contact_force
+    print(f'wrote {args.out}: {len(trajectory.t)} rows, dt = {trajectory.t[1]:g} s; '
+          f'contact force mean {force.mean():.3f} N, std {force.std():.3f} N '
+          f'(on the {trajectory.t[1]:g} s step grid); '
+          f'max constraint violation {trajectory.constraint_pos.max():.1e} m '
+          f'(parameters: {args.params or default_parameter_file()})')
+    return 0

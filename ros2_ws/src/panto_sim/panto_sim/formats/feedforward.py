@@ -1,0 +1,156 @@
+"""The feedforward file: an offline control history u(t) on the integration grid.
+
+Written by ``scripts/panto optimize``, applied by ``scripts/panto simulate --feedforward`` and
+by the ``panto_control feedforward`` node. Format (UTF-8 text)::
+
+    # panto-feedforward {"format": 1, "dt": 0.02, "steps": 500, ...JSON metadata...}
+    t,u
+    0,12.5
+    0.02,13.1
+    ...
+
+One row per step k = 0..N-1: t_k = k dt [s] and the actuator force u_k [N] held over
+[t_k, t_k + dt) (zero-order hold). The JSON line is optional for hand-written files; the
+grid is then inferred from the rows and must be uniform.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from panto_sim.model.params import package_share
+
+MAGIC = '# panto-feedforward '
+FORMAT_VERSION = 1
+#: Relative tolerance on the uniformity of the time grid and on dt comparisons.
+GRID_RTOL = 1e-9
+
+
+def reference_feedforward_file() -> str:
+    """The shipped reference feedforward: panto_control/config/feedforward_reference.csv."""
+    return os.path.join(package_share('panto_control'), 'config', 'feedforward_reference.csv')
+
+
+class FeedforwardFileError(ValueError):
+    """A feedforward file that cannot be used; the message says why."""
+
+
+@dataclass
+class Feedforward:
+    """A control history on a uniform grid: u[k] applies over [k dt, (k+1) dt)."""
+
+    dt: float
+    u: np.ndarray
+    metadata: dict = field(default_factory=dict)
+
+    @property
+    def steps(self) -> int:
+        return int(self.u.shape[0])
+
+    @property
+    def horizon(self) -> float:
+        """Covered time N dt [s]."""
+        return self.steps * self.dt
+
+    @property
+    def t(self) -> np.ndarray:
+        return self.dt * np.arange(self.steps)
+
+    def value_at_step(self, k: int) -> float:
+        """u for the step k (zero-order hold); IndexError past the horizon."""
+        if not 0 <= k < self.steps:
+            raise IndexError(f'step {k} outside the feedforward horizon of {self.steps} steps')
+        return float(self.u[k])
+
+    def value_at(self, t: float) -> float:
+        """u(t) by zero-order hold on the grid (t on the grid selects its own step)."""
+        return self.value_at_step(int(math.floor(t / self.dt + 1e-6)))
+
+    def check_fits(self, dt: float, duration: float) -> None:
+        """Raise FeedforwardFileError unless the grid equals dt and covers the duration."""
+        if abs(self.dt - dt) > GRID_RTOL * max(dt, self.dt):
+            raise FeedforwardFileError(
+                f'feedforward dt = {self.dt:g} s does not match the simulation dt = {dt:g} s')
+        needed = int(round(duration / dt))
+        if self.steps < needed:
+            raise FeedforwardFileError(
+                f'feedforward covers {self.horizon:g} s ({self.steps} steps), the run needs '
+                f'{duration:g} s ({needed} steps)')
+
+    def write(self, path: str) -> None:
+        meta = dict(self.metadata, format=FORMAT_VERSION, dt=self.dt, steps=self.steps)
+        with open(path, 'w', encoding='utf-8') as stream:
+            stream.write(MAGIC + json.dumps(meta, sort_keys=True) + '\n')
+            stream.write('t,u\n')
+            for k, value in enumerate(self.u):
+                stream.write(f'{k * self.dt!r},{float(value)!r}\n')
+
+
+def read_feedforward(path: str) -> Feedforward:
+    """Load and validate a feedforward file; FeedforwardFileError with the reason if bad."""
+    try:
+        with open(path, encoding='utf-8') as stream:
+            lines = stream.read().splitlines()
+    except FileNotFoundError:
+        raise FeedforwardFileError(f'feedforward file {path!r} does not exist') from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise FeedforwardFileError(f'feedforward file {path!r} cannot be read: {exc}') from None
+    metadata = {}
+    body = [line for line in lines if line.strip()]
+    if body and body[0].startswith(MAGIC):
+        try:
+            metadata = json.loads(body[0][len(MAGIC):])
+        except json.JSONDecodeError as exc:
+            raise FeedforwardFileError(f'{path}: bad metadata line: {exc}') from None
+        body = body[1:]
+    body = [line for line in body if not line.lstrip().startswith('#')]
+    if not body or [c.strip() for c in body[0].split(',')] != ['t', 'u']:
+        found = body[0] if body else '(nothing)'
+        raise FeedforwardFileError(f'{path}: expected the header line "t,u", found {found!r}')
+    rows = []
+    for number, line in enumerate(body[1:], start=2):
+        cells = line.split(',')
+        try:
+            if len(cells) != 2:
+                raise ValueError
+            rows.append((float(cells[0]), float(cells[1])))
+        except ValueError:
+            raise FeedforwardFileError(
+                f'{path}: data row {number - 1} is not two numbers "t,u": {line!r}') from None
+    if len(rows) < 1:
+        raise FeedforwardFileError(f'{path}: no data rows')
+    data = np.array(rows)
+    t, u = data[:, 0], data[:, 1]
+    if not np.all(np.isfinite(data)):
+        bad = int(np.argmax(~np.all(np.isfinite(data), axis=1)))
+        raise FeedforwardFileError(f'{path}: non-finite value in data row {bad + 1}')
+    if abs(t[0]) > 1e-12:
+        raise FeedforwardFileError(f'{path}: the first row must be at t = 0, found {t[0]:g}')
+    if len(t) > 1:
+        steps = np.diff(t)
+        if np.any(steps <= 0):
+            bad = int(np.argmax(steps <= 0))
+            raise FeedforwardFileError(
+                f'{path}: time is not increasing at data row {bad + 2} (t = {t[bad + 1]:g})')
+        dt = float(steps.mean())
+        if np.max(np.abs(steps - dt)) > 1e-6 * dt:
+            raise FeedforwardFileError(f'{path}: the time grid is not uniform')
+    elif 'dt' in metadata:
+        dt = float(metadata['dt'])
+    else:
+        raise FeedforwardFileError(f'{path}: one row and no dt in the metadata')
+    if 'dt' in metadata:
+        if abs(float(metadata['dt']) - dt) > 1e-6 * dt:
+            raise FeedforwardFileError(
+                f'{path}: metadata dt = {metadata["dt"]} s but the rows are {dt:g} s apart')
+        dt = float(metadata['dt'])
+    if 'steps' in metadata and int(metadata['steps']) != len(u):
+        raise FeedforwardFileError(
+            f'{path}: metadata says {metadata["steps"]} steps, file has {len(u)} rows '
+            f'(truncated?)')
+    return Feedforward(dt=dt, u=u.copy(), metadata=metadata)

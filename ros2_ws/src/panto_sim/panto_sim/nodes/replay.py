@@ -1,0 +1,198 @@
+"""``panto_sim replay``: republishes a recorded run with its original timing (scaled).
+
+Usage::
+
+    ros2 run panto_sim replay --ros-args -p file:=runs/run.mcap -p rate:=1.0 -p clock:=true
+    scripts/panto replay runs/run.mcap [--rate R] [--topics T ...] [--clock]
+
+The recorded serialized messages are published as they are (no re-serialization), in
+log-time (= simulation-time) order, with the QoS the recording stored for each topic
+(reliability and durability of the first offered profile; depth as recorded, or 1000 when the
+graph reported none).  Message i is published at wall time ``t0 + (t_i - t_first) / rate``.
+With ``clock`` the node publishes ``/clock`` (``rosgraph_msgs/Clock``) with each new message
+time before the messages of that time, so nodes with ``use_sim_time`` follow the replay
+(like ``ros2 bag play --clock``); a recorded ``/clock`` is then not replayed.
+"""
+
+from __future__ import annotations
+
+import signal
+import sys
+import threading
+import time
+
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rcl_interfaces.msg import ParameterDescriptor, ParameterType
+
+from panto_sim.recording.reader import RunFileError, open_run
+from panto_sim.recording.writer import parse_qos_profiles
+from panto_sim.ros.node_main import flush_publishers
+from panto_sim.nodes.recorder import import_message_type
+
+DEFAULT_DEPTH = 1000
+SPIN_SLICE = 0.002  # [s] longest sleep between checks of the schedule
+BUSY_WAIT = 0.0005  # [s] before a message's time, the player stops sleeping and polls
+
+
+def replay_qos(offered_yaml: str) -> QoSProfile:
+    """Publisher QoS for a topic from its recorded ``offered_qos_profiles``."""
+    profiles = parse_qos_profiles(offered_yaml)
+    first = profiles[0] if profiles else {}
+    depth = int(first.get('depth') or 0) or DEFAULT_DEPTH
+    reliability = (ReliabilityPolicy.BEST_EFFORT if first.get('reliability') == 'best_effort'
+                   else ReliabilityPolicy.RELIABLE)
+    durability = (DurabilityPolicy.TRANSIENT_LOCAL
+                  if first.get('durability') == 'transient_local'
+                  else DurabilityPolicy.VOLATILE)
+    return QoSProfile(depth=depth, history=HistoryPolicy.KEEP_LAST, reliability=reliability,
+                      durability=durability)
+
+
+class ReplayNode(Node):
+    """Publishes the messages of a recording on their topics (see module doc)."""
+
+    def __init__(self, **overrides):
+        from rclpy.parameter import Parameter
+
+        super().__init__('panto_replay', parameter_overrides=[
+            Parameter(k, value=v) for k, v in overrides.items()])
+        # -- parameters
+        self.declare_parameter('file', '', ParameterDescriptor(
+            description='recorded run to replay (MCAP path)', read_only=True))
+        self.declare_parameter('rate', 1.0, ParameterDescriptor(
+            description='playback speed factor (1 = recorded timing; 2 = twice as fast)',
+            read_only=True))
+        self.declare_parameter('topics', [''], ParameterDescriptor(
+            type=ParameterType.PARAMETER_STRING_ARRAY, read_only=True,
+            description='topics to replay (topic names; [""] = every recorded topic)'))
+        self.declare_parameter('clock', False, ParameterDescriptor(
+            description='publish /clock with the simulation time of the replay (bool)',
+            read_only=True))
+        self.declare_parameter('delay', 0.5, ParameterDescriptor(
+            description='wait before the first message, for discovery (s)', read_only=True))
+        self.declare_parameter('wait_for_subscribers', 0, ParameterDescriptor(
+            description='before starting, wait (up to 30 s) until every publisher has this '
+                        'many subscriptions (count)', read_only=True))
+        path = self.get_parameter('file').value
+        self.rate = float(self.get_parameter('rate').value)
+        wanted = [t for t in self.get_parameter('topics').value if t]
+        self.publish_clock = bool(self.get_parameter('clock').value)
+        self.delay = float(self.get_parameter('delay').value)
+        self.wait_for = int(self.get_parameter('wait_for_subscribers').value)
+        if not path:
+            raise RunFileError('parameter "file" (the recording to replay) is required')
+        if not self.rate > 0:
+            raise RunFileError(f'rate must be > 0, got {self.rate}')
+        self.run_file = open_run(path)
+        topics = [t for t in self.run_file.channels if not wanted or t in wanted]
+        unknown = sorted(set(wanted) - set(self.run_file.channels))
+        if unknown:
+            raise RunFileError(f'{path}: topic(s) not in the recording: {", ".join(unknown)}')
+        if self.publish_clock:
+            topics = [t for t in topics if t != '/clock']
+        self.topics = topics
+
+        # -- QoS and publishers
+        self.publishers_by_topic = {}
+        for topic in topics:
+            channel = self.run_file.channels[topic]
+            msg_type = import_message_type(self.run_file.topic_type(topic))
+            qos = replay_qos(channel.metadata.get('offered_qos_profiles', ''))
+            self.publishers_by_topic[topic] = self.create_publisher(msg_type, topic, qos)
+        self.clock_publisher = None
+        if self.publish_clock:
+            from rosgraph_msgs.msg import Clock
+
+            self.clock_publisher = self.create_publisher(Clock, '/clock', QoSProfile(
+                depth=10, history=HistoryPolicy.KEEP_LAST,
+                reliability=ReliabilityPolicy.RELIABLE))
+        self.published = {t: 0 for t in topics}
+        self.get_logger().info(
+            f'replaying {path} at rate {self.rate:g}'
+            f'{" with /clock" if self.publish_clock else ""}: {", ".join(topics)}')
+
+    def _wait(self, stop: threading.Event) -> None:
+        pubs = list(self.publishers_by_topic.values())
+        if self.clock_publisher is not None:
+            pubs.append(self.clock_publisher)
+        deadline = time.monotonic() + 30.0
+        while self.wait_for > 0 and not stop.is_set() and time.monotonic() < deadline:
+            if all(p.get_subscription_count() >= self.wait_for for p in pubs):
+                break
+            time.sleep(0.05)
+        end = time.monotonic() + self.delay
+        while not stop.is_set() and time.monotonic() < end:
+            time.sleep(0.01)
+
+    def play(self, stop: threading.Event) -> int:
+        """Publish every selected message on schedule; returns the number published."""
+        from builtin_interfaces.msg import Time
+        from rosgraph_msgs.msg import Clock
+
+        self._wait(stop)
+        total = 0
+        t_first = None
+        wall0 = time.monotonic()
+        last_clock = None
+        for topic, log_time, data in self.run_file.raw_messages(self.topics):
+            if stop.is_set():
+                break
+            if t_first is None:
+                t_first = log_time
+                wall0 = time.monotonic()
+            target = wall0 + (log_time - t_first) * 1e-9 / self.rate
+            while True:  # sleep, then spin the last BUSY_WAIT for a precise start
+                remaining = target - time.monotonic()
+                if remaining <= 0 or stop.is_set():
+                    break
+                if remaining > BUSY_WAIT:
+                    time.sleep(min(remaining - BUSY_WAIT, SPIN_SLICE))
+            if self.clock_publisher is not None and log_time != last_clock:
+                self.clock_publisher.publish(Clock(clock=Time(
+                    sec=log_time // 1_000_000_000, nanosec=log_time % 1_000_000_000)))
+                last_clock = log_time
+            self.publishers_by_topic[topic].publish(data)
+            self.published[topic] += 1
+            total += 1
+        flush_publishers(self)       # reliable delivery of the last messages
+        detail = ', '.join(f'{t}: {n}' for t, n in self.published.items())
+        self.get_logger().info(f'replayed {total} messages in {time.monotonic() - wall0:.2f} '
+                               f's ({detail})')
+        return total
+
+
+def run_replay(args=None, **overrides) -> int:
+    """Initialize rclpy, replay (parameters from ``--ros-args`` and/or ``overrides``)."""
+    from rclpy.signals import SignalHandlerOptions
+
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    stop = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
+    node = None
+    code = 0
+    try:
+        node = ReplayNode(**overrides)
+        node.play(stop)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except RunFileError as exc:
+        print(f'replay: error: {exc}', file=sys.stderr)
+        code = 2
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code
+
+
+def main(args=None):
+    """Entry point ``ros2 run panto_sim replay``."""
+    return run_replay(args)
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,186 @@
+"""Headless rendering of recorded runs to a Rerun ``.rrd`` file (no viewer needed).
+
+Everything is logged on the timeline ``sim_time`` (simulation time, a duration in s), in bulk
+with ``send_columns`` (one call per entity for the whole run):
+
+* ``series/<quantity>/<run>`` (``Scalars``): ``contact_force`` F [N], support ``s`` [m] and
+  ``s_dot`` [m/s], control ``u`` [N], each coordinate ``theta1``..``theta3`` [rad], ``x``
+  [m] and velocity ``theta1_dot``.. [rad/s], ``x_dot`` [m/s], and the constraint violations
+  ``constraint_pos`` [m], ``constraint_vel`` [m/s];
+* ``mechanism/<run>/<part>`` (``LineStrips2D``, one strip per step): ``thrust_rod`` O-B,
+  ``crank`` B-C, ``lower_arm`` C-A, ``upper_arm`` C-T, ``panhead`` (bar at P, and the
+  suspension T-P), the moving support ``support`` (contact wire at H0 + s) and
+  ``contact_spring`` P-(P_x, H0 + s); ``mechanism/<run>/joints`` (``Points2D``), all drawn
+  from the recorded coordinates with :meth:`PantographModel.points`;
+
+``<run>`` is ``run`` for the main file and ``compare`` for the overlaid one.  A default
+blueprint lays out the mechanism next to the time series.
+"""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+
+TIMELINE = 'sim_time'
+COORDINATES = ('theta1', 'theta2', 'theta3', 'x')
+VELOCITIES = ('theta1_dot', 'theta2_dot', 'theta3_dot', 'x_dot')
+SERIES = (('contact_force', 'contact force F [N]'), ('s', 'support s [m]'),
+          ('s_dot', 'support velocity s_dot [m/s]'), ('u', 'control force u [N]'),
+          *((c, f'coordinate {c}') for c in COORDINATES),
+          *((v, f'velocity {v}') for v in VELOCITIES),
+          ('constraint_pos', 'constraint violation |f(q)| [m]'),
+          ('constraint_vel', 'constraint violation |A q_dot| [m/s]'))
+PARTS = ('thrust_rod', 'crank', 'lower_arm', 'upper_arm', 'panhead', 'support',
+         'contact_spring')
+COLORS = {'run': {'thrust_rod': (31, 119, 180), 'crank': (255, 127, 14),
+                  'lower_arm': (44, 160, 44), 'upper_arm': (214, 39, 40),
+                  'panhead': (148, 103, 189), 'support': (90, 90, 90),
+                  'contact_spring': (227, 119, 194), 'joints': (20, 20, 20),
+                  'series': (31, 119, 180)},
+          'compare': {'series': (255, 127, 14)}}
+PANHEAD_HALF_WIDTH = 0.3  # [m] drawn half width of the pan-head bar
+WIRE_HALF_WIDTH = 0.6  # [m] drawn half length of the contact wire
+
+
+def mechanism_geometry(params, q: np.ndarray, s: np.ndarray) -> dict:
+    """Strips per part, shape (steps, points, 2), and joints (steps, 7, 2) [m]."""
+    from panto_sim.model.reference import PantographModel
+
+    model = PantographModel(params)
+    steps = q.shape[0]
+    names = ('O', 'A', 'B', 'C', 'E', 'T', 'P')
+    pts = {n: np.empty((steps, 2)) for n in names}
+    for k in range(steps):
+        p = model.points(q[k])
+        for n in names:
+            pts[n][k] = p[n]
+    wire_y = params.H0 + s
+    P = pts['P']
+    bar = np.array([PANHEAD_HALF_WIDTH, 0.0])
+    wire = np.array([WIRE_HALF_WIDTH, 0.0])
+    support = np.column_stack([P[:, 0], wire_y])
+    return {
+        'thrust_rod': np.stack([pts['O'], pts['B']], axis=1),
+        'crank': np.stack([pts['B'], pts['C']], axis=1),
+        'lower_arm': np.stack([pts['C'], pts['A']], axis=1),
+        'upper_arm': np.stack([pts['C'], pts['T']], axis=1),
+        'panhead': np.stack([pts['T'], P, P - bar, P + bar], axis=1),
+        'support': np.stack([support - wire, support + wire], axis=1),
+        'contact_spring': np.stack([P, support], axis=1),
+        'joints': np.stack([pts[n] for n in names], axis=1),
+    }
+
+
+def run_series(run_file) -> dict:
+    """The arrays to render from a recording ('t' and every SERIES name present)."""
+    from panto_sim.recording.reader import RunFileError
+
+    if run_file.has('/pantograph/state'):
+        return run_file.series('/pantograph/state')
+    if run_file.has('/contact_force'):
+        force = run_file.series('/contact_force')
+        return {'t': force['t'], 'step': force['step'], 'contact_force': force['force']}
+    raise RunFileError(f'{run_file.path}: no /pantograph/state or /contact_force messages '
+                       f'to render')
+
+
+def _log_run(rec, label: str, name: str, data: dict, params) -> list:
+    import rerun as rr
+
+    entities = []
+    time_column = rr.TimeColumn(TIMELINE, duration=data['t'])
+    color = COLORS.get(label, COLORS['run'])['series']
+    for quantity, _ in SERIES:
+        if quantity not in data:
+            continue
+        path = f'series/{quantity}/{label}'
+        rr.log(path, rr.SeriesLines(names=name, colors=[color]), static=True, recording=rec)
+        rr.send_columns(path, indexes=[time_column],
+                        columns=rr.Scalars.columns(scalars=data[quantity]), recording=rec)
+        entities.append(path)
+    if params is None or not all(c in data for c in COORDINATES):
+        return entities
+    q = np.column_stack([data[c] for c in COORDINATES])
+    geometry = mechanism_geometry(params, q, data['s'])
+    steps = q.shape[0]
+    colors = COLORS['run'] if label == 'run' else None
+    for part in PARTS:
+        path = f'mechanism/{label}/{part}'
+        strips = geometry[part]
+        style = rr.LineStrips2D.from_fields(
+            colors=[colors[part]] if colors else [(160, 160, 160)],
+            radii=[0.012 if part not in ('support', 'contact_spring') else 0.006],
+            labels=[part] if label == 'run' else None)
+        rr.log(path, style, static=True, recording=rec)
+        rr.send_columns(path, indexes=[time_column],
+                        columns=rr.LineStrips2D.columns(strips=list(strips)).partition(
+                            np.ones(steps, dtype=np.int64)), recording=rec)
+        entities.append(path)
+    path = f'mechanism/{label}/joints'
+    joints = geometry['joints']
+    rr.log(path, rr.Points2D.from_fields(colors=[COLORS['run']['joints']], radii=[0.02]),
+           static=True, recording=rec)
+    rr.send_columns(path, indexes=[time_column],
+                    columns=rr.Points2D.columns(positions=joints.reshape(-1, 2)).partition(
+                        np.full(steps, joints.shape[1], dtype=np.int64)), recording=rec)
+    entities.append(path)
+    return entities
+
+
+def blueprint():
+    """Default layout: mechanism (left), force/support/control and tabs of series (right)."""
+    import rerun.blueprint as rrb
+
+    def series_view(quantities, name):
+        return rrb.TimeSeriesView(name=name, origin='/series',
+                                  contents=[f'/series/{q}/**' for q in quantities])
+
+    return rrb.Blueprint(
+        rrb.Horizontal(
+            rrb.Spatial2DView(name='mechanism', origin='/mechanism'),
+            rrb.Vertical(
+                series_view(['contact_force'], 'contact force F [N]'),
+                series_view(['s', 's_dot'], 'support s [m], s_dot [m/s]'),
+                series_view(['u'], 'control force u [N]'),
+                rrb.Tabs(series_view(COORDINATES, 'coordinates'),
+                         series_view(VELOCITIES, 'velocities'),
+                         series_view(['constraint_pos', 'constraint_vel'],
+                                     'constraint violations')),
+            ),
+            column_shares=[2, 3]),
+        rrb.TimePanel(state='expanded'),
+        collapse_panels=False)
+
+
+def render(run_path: str, output: str, compare_path: str | None = None) -> dict:
+    """Render a recording (and an optional second one) to ``output``; returns a summary."""
+    import rerun as rr
+
+    from panto_sim.recording.reader import RunFileError, open_run
+
+    runs = [('run', run_path)] + ([('compare', compare_path)] if compare_path else [])
+    loaded = []
+    for label, path in runs:
+        run_file = open_run(path)
+        data = run_series(run_file)
+        try:
+            params = run_file.parameters()
+        except RunFileError:
+            params = None
+        controller = run_file.run_metadata().get('controller') or ''
+        name = os.path.basename(path) + (f' ({controller})' if controller else '')
+        loaded.append((label, name, data, params))
+    directory = os.path.dirname(os.path.abspath(output))
+    os.makedirs(directory, exist_ok=True)
+    rec = rr.RecordingStream('panto', recording_id=os.path.basename(output))
+    rr.save(output, default_blueprint=blueprint(), recording=rec)
+    entities = []
+    for label, name, data, params in loaded:
+        entities += _log_run(rec, label, name, data, params)
+    rec.flush()
+    rr.disconnect(recording=rec)
+    return {'output': output, 'entities': entities, 'timeline': TIMELINE,
+            'frames': {label: len(data['t']) for label, _, data, _ in loaded},
+            'mechanism': {label: params is not None for label, _, _, params in loaded}}

@@ -1,0 +1,135 @@
+"""Declaring panto's parameters on rclpy nodes with descriptors, and reading them back.
+
+Model parameters (every field of :class:`panto_sim.params.PantographParameters`) are
+declared read-only with their unit, meaning and range; node settings are declared by each
+node with :func:`declare`. Problems are raised as :class:`panto_sim.params.ParameterError`
+with one line naming the parameter, so ``main()`` can print it and exit non-zero.
+"""
+
+from __future__ import annotations
+
+import sys
+
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rclpy.exceptions import (InvalidParameterTypeException, InvalidParameterValueException,
+                              ParameterException)
+from rclpy.parameter import Parameter
+
+from panto_sim.model.params import PantographParameters, ParameterError, default_parameter_file
+
+_TYPES = {float: Parameter.Type.DOUBLE, int: Parameter.Type.INTEGER,
+          bool: Parameter.Type.BOOL, str: Parameter.Type.STRING}
+
+
+def _rule_range(rule):
+    if rule in ('positive', 'non-negative'):
+        return [FloatingPointRange(from_value=0.0, to_value=sys.float_info.max, step=0.0)]
+    return []
+
+
+def declare(node, name, default, description, *, read_only=False, float_range=None,
+            int_range=None, choices=None):
+    """Declare one parameter with a descriptor; returns its value.
+
+    ``float_range``/``int_range`` = (low, high); ``choices`` documents allowed strings.
+    Type or range violations of the value given on the command line or in a parameter file
+    become a ParameterError naming the parameter.
+    """
+    constraints = f'one of {", ".join(choices)}' if choices else ''
+    descriptor = ParameterDescriptor(name=name, description=description, read_only=read_only,
+                                     type=_TYPES[type(default)].value,
+                                     additional_constraints=constraints)
+    if float_range is not None:
+        descriptor.floating_point_range = [FloatingPointRange(
+            from_value=float(float_range[0]), to_value=float(float_range[1]), step=0.0)]
+    if int_range is not None:
+        descriptor.integer_range = [IntegerRange(from_value=int(int_range[0]),
+                                                 to_value=int(int_range[1]), step=0)]
+    try:
+        value = node.declare_parameter(name, default, descriptor).value
+    except InvalidParameterTypeException as exc:
+        raise ParameterError(f'parameter {name!r}: wrong type ({exc}); expected '
+                             f'{type(default).__name__}') from None
+    except (InvalidParameterValueException, ParameterException) as exc:
+        raise ParameterError(f'parameter {name!r}: invalid value ({exc})') from None
+    if choices and value not in choices:
+        raise ParameterError(f'parameter {name!r} = {value!r}: must be one of '
+                             f'{", ".join(choices)}')
+    return value
+
+
+def parameter_overrides(node) -> dict:
+    """Names given to this node on the command line / in parameter files."""
+    return dict(getattr(node, '_parameter_overrides', {}) or {})
+
+
+def declare_model_parameters(node, names=None) -> dict:
+    """Declare model parameters (all, or ``names``) read-only; returns {name: value}.
+
+    Defaults are the reference values; when a parameter file provides any model parameter,
+    it must provide every declared one (a partial file is refused: missing names are listed).
+    """
+    names = list(names or PantographParameters.names())
+    reference = PantographParameters()
+    given = parameter_overrides(node)
+    provided = [n for n in PantographParameters.names() if n in given]
+    if provided:
+        missing = [n for n in names if n not in given]
+        if missing:
+            raise ParameterError(
+                f'parameter file lacks model parameter(s) {", ".join(missing)} '
+                f'(see the reference {default_parameter_file()})')
+    values = {}
+    for name in names:
+        meta = PantographParameters.describe(name)
+        value = given.get(name)
+        if value is not None and value.type_ != Parameter.Type.DOUBLE:
+            raise ParameterError(
+                f'parameter {name!r}: expected a floating-point number [{meta["unit"]}], got '
+                f'{value.type_.name.lower()} {value.value!r} (write e.g. 1.0, not 1)')
+        descriptor = ParameterDescriptor(
+            name=name, type=Parameter.Type.DOUBLE.value, read_only=True,
+            description=f'{meta["description"]} [{meta["unit"]}]',
+            additional_constraints={'positive': '> 0', 'non-negative': '>= 0'}.get(
+                meta['rule'], 'finite'),
+            floating_point_range=_rule_range(meta['rule']))
+        try:
+            values[name] = node.declare_parameter(name, getattr(reference, name),
+                                                  descriptor).value
+        except (InvalidParameterValueException, ParameterException) as exc:
+            raise ParameterError(f'parameter {name!r} [{meta["unit"]}]: {exc}') from None
+    return values
+
+
+#: Settings of every panto node: a shared ``/**`` parameter file may hold any of them, and a
+#: node ignores the ones meant for its peers.
+PANTO_NODE_SETTINGS = frozenset({
+    'mode', 'real_time_factor', 'command_timeout', 'support_timeout', 'timeout_policy',
+    'expect_command', 'startup_timeout', 'wait_for_subscribers', 'u_max',
+    'command_limit_policy', 'deadline_tolerance', 'realtime_priority',     # simulator
+    'lookahead', 'feedforward_file',                                       # catenary, ff
+    'kp', 'ki', 'kd', 'setpoint',                                          # PID
+    'output', 'topics', 'controller', 'queue_depth', 'flush_period', 'chunk_size'})
+#: Parameters that rclpy itself understands on every node.
+RCLPY_PARAMETERS = frozenset({'use_sim_time', 'start_type_description_service'})
+
+
+def check_unknown(node, allowed) -> None:
+    """Refuse parameter-file names no panto node knows (typos, stale names).
+
+    Model parameters, ``allowed``, the settings of the other panto nodes, rclpy's own
+    parameters and ``qos_overrides.*`` pass.
+    """
+    known = set(PantographParameters.names()) | set(allowed) | PANTO_NODE_SETTINGS | \
+        RCLPY_PARAMETERS
+    unknown = sorted(name for name in set(parameter_overrides(node)) - known
+                     if not name.startswith('qos_overrides.'))
+    if unknown:
+        raise ParameterError(f'unknown parameter(s) {", ".join(unknown)} for node '
+                             f'{node.get_name()!r}')
+
+
+def model_parameters(node) -> PantographParameters:
+    """Declare and validate the full model parameter set of a node."""
+    return PantographParameters.from_dict(declare_model_parameters(node),
+                                          source=f'node {node.get_name()!r}')
