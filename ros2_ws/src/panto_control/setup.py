@@ -22,6 +22,7 @@ setup(
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
         share('config', '*.yaml', '*.csv'),
+        share('config/sweeps', '*.yaml'),
         share('launch', '*.py'),
     ],
     install_requires=['setuptools'],
@@ -36,6 +37,6 @@ setup(
             'contact_force_pid = panto_control.nodes.contact_force_pid:main',
         ],
         'panto.commands': [f'{name} = panto_control.cli.{name}' for name in (
-            'study', 'optimize', 'compare')],
+            'study', 'optimize', 'compare', 'sweep')],
     },
 )

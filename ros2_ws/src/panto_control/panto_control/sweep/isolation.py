@@ -1,0 +1,83 @@
+"""Keep a local Ray instance on loopback: a private network namespace with only ``lo``.
+
+Ray 2.60's gRPC servers (GCS, raylet, object manager, every worker) listen on the wildcard
+address whatever ``--node-ip-address`` says (measured with ``ss -tlnp``: ``*:PORT`` with node
+addresses 127.0.0.1 and 127.0.0.2; Ray also maps 127.0.0.1 to the machine's external
+address). So ``panto sweep`` without ``--address`` re-executes itself, before anything
+starts, in a new network namespace (``unshare --net``; unprivileged users get a user
+namespace with it, ``--map-root-user``) whose only interface is the loopback, brought up
+here. Ray started in there cannot be reached from, nor reach, any other address; the
+filesystem, the process and the terminal are the same, and ``exec`` keeps the process id.
+
+:func:`reexec_isolated` does the re-exec; :func:`loopback_up` is the first thing the
+re-executed process does. :data:`ENV_FLAG` marks the isolated process.
+"""
+
+from __future__ import annotations
+
+import fcntl
+import os
+import shutil
+import socket
+import struct
+import subprocess
+import sys
+
+ENV_FLAG = 'PANTO_SWEEP_ISOLATED'
+SIOCGIFFLAGS, SIOCSIFFLAGS, IFF_UP = 0x8913, 0x8914, 0x1
+#: The loopback address the nodes of an isolated instance bind (not 127.0.0.1, which Ray
+#: replaces by the machine's external address).
+NODE_ADDRESS = '127.0.0.2'
+
+
+def loopback_up() -> None:
+    """Bring the namespace's ``lo`` interface up (ioctl SIOCSIFFLAGS, no ``ip`` binary)."""
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
+        request = struct.pack('16sH14x', b'lo', 0)
+        flags = struct.unpack('16sH14x', fcntl.ioctl(sock, SIOCGIFFLAGS, request))[1]
+        fcntl.ioctl(sock, SIOCSIFFLAGS, struct.pack('16sH14x', b'lo', flags | IFF_UP))
+
+
+def interfaces() -> list:
+    """Names of the network interfaces of this process's namespace."""
+    return sorted(name for _, name in socket.if_nameindex())
+
+
+def unshare_command() -> list | None:
+    """The ``unshare`` prefix that gives a new network namespace here, or None."""
+    tool = shutil.which('unshare')
+    if tool is None:
+        return None
+    prefix = [tool, '--net'] if os.geteuid() == 0 else \
+        [tool, '--user', '--map-root-user', '--net']
+    try:
+        ok = subprocess.run(prefix + ['true'], capture_output=True, timeout=10).returncode == 0
+    except (OSError, subprocess.TimeoutExpired):
+        ok = False
+    return prefix if ok else None
+
+
+def isolated_command(command: list) -> list | None:
+    """``command`` wrapped to run in a fresh loopback-only namespace, or None."""
+    prefix = unshare_command()
+    return None if prefix is None else prefix + command
+
+
+def reexec_isolated(argv: list) -> str:
+    """Replace this process by ``python argv...`` in a new network namespace.
+
+    Returns only when that is impossible: the reason (then the caller decides).
+    """
+    command = isolated_command([sys.executable] + argv)
+    if command is None:
+        return 'cannot create a network namespace (unshare --net failed)'
+    os.environ[ENV_FLAG] = '1'
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os.execv(command[0], command)
+    return 'exec failed'                            # not reached
+
+
+def in_isolation() -> bool:
+    """True in a process re-executed by :func:`reexec_isolated`."""
+    return os.environ.get(ENV_FLAG) == '1'

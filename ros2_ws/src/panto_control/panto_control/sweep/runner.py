@@ -1,0 +1,157 @@
+"""Execute a sweep: a serial loop or one Ray task per case, resumable through the journal.
+
+Every case runs :func:`panto_control.sweep.cases.run_case` (the ROS-free closed loop), in
+this process (serial) or in a Ray worker process. Ray keeps its worker processes between
+tasks, so each worker loads the numba kernels once (from numba's on-disk cache, or
+compiling them on a node without one) and reuses them for every later case.
+
+Ray: ``address=None`` starts a private local instance (``ray.init(address='local')`` with
+``workers`` CPUs, no dashboard, the node on :data:`~.isolation.NODE_ADDRESS`); an address
+(or ``RAY_ADDRESS``) joins that cluster and keeps at most ``workers`` (default: the
+cluster's CPUs) cases in flight.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import time
+from dataclasses import dataclass
+
+from panto_control.sweep import cases as sweep_cases
+from panto_control.sweep.results import Journal
+
+#: Cases in flight per worker slot (keeps every worker busy while results come back).
+IN_FLIGHT_PER_WORKER = 2
+
+
+@dataclass
+class SweepOutcome:
+    """What a sweep did: cases in the SPEC, skipped (already finished), run now, timings."""
+
+    total: int
+    skipped: int
+    ran: int
+    records: dict
+    wall_s: float
+    workers: int
+    interrupted: bool = False
+
+
+def _progress(total, initial, enabled):
+    from tqdm import tqdm
+
+    return tqdm(total=total, initial=initial, unit='case', desc='sweep', file=sys.stderr,
+                disable=not enabled, dynamic_ncols=True, smoothing=0.1)
+
+
+def pending_cases(case_list, finished: dict) -> list:
+    """Cases without a finished record, each content hash once, in SPEC order."""
+    seen, todo = set(finished), []
+    for case in case_list:
+        if case.case_id not in seen:
+            seen.add(case.case_id)
+            todo.append(case)
+    return todo
+
+
+def run_serial(todo, journal, bar) -> dict:
+    """Run the cases one after the other in this process."""
+    records = {}
+    for case in todo:
+        record = sweep_cases.run_case(case)
+        journal.append(record)
+        records[case.case_id] = record
+        bar.update(1)
+    return records
+
+
+def _run_case_task(case):
+    return sweep_cases.run_case(case)
+
+
+def start_ray(address, workers):
+    """Connect to ``address`` or start the local instance; returns the worker slots."""
+    import ray
+
+    quiet = dict(include_dashboard=False, log_to_driver=False, configure_logging=True,
+                 logging_level='ERROR')
+    if address:
+        quiet.pop('include_dashboard')
+        ray.init(address=address, **quiet)
+        slots = int(ray.cluster_resources().get('CPU', 1))
+    else:
+        from panto_control.sweep.isolation import NODE_ADDRESS
+
+        slots = workers or os.cpu_count() or 1
+        ray.init(address='local', num_cpus=slots, _node_ip_address=NODE_ADDRESS, **quiet)
+    return min(slots, workers) if workers else slots
+
+
+def run_ray(todo, journal, bar, slots) -> dict:
+    """One Ray task per case; results journaled as they arrive (any order)."""
+    import ray
+    from ray.exceptions import RayError
+
+    task = ray.remote(num_cpus=1, max_retries=0)(_run_case_task)
+    pending, records, queue = {}, {}, list(reversed(todo))
+    try:
+        while queue or pending:
+            while queue and len(pending) < slots * IN_FLIGHT_PER_WORKER:
+                case = queue.pop()
+                pending[task.remote(case)] = case
+            done, _ = ray.wait(list(pending), num_returns=1)
+            for ref in done:
+                case = pending.pop(ref)
+                try:
+                    record = ray.get(ref)
+                except RayError as exc:            # worker died, node lost, ...
+                    record = {'case_id': case.case_id, 'status': sweep_cases.STATUS_LOST,
+                              'error': sweep_cases.one_line_error(exc), 'stats': {},
+                              'elapsed_s': float('nan')}
+                journal.append(record)
+                records[case.case_id] = record
+                bar.update(1)
+    finally:
+        for ref in pending:
+            ray.cancel(ref, force=True)
+    return records
+
+
+def run_sweep(case_list, out_dir, *, serial=False, address=None, workers=None,
+              progress=None) -> SweepOutcome:
+    """Run every unfinished case of ``case_list`` into ``out_dir``; KeyboardInterrupt passes.
+
+    ``progress``: tqdm bar on stderr (None: when stderr is a terminal).
+    """
+    os.makedirs(out_dir, exist_ok=True)
+    journal = Journal(out_dir)
+    finished = journal.finished()
+    todo = pending_cases(case_list, finished)
+    skipped = len(case_list) - len(todo)
+    progress = sys.stderr.isatty() if progress is None else progress
+    start = time.perf_counter()
+    records = dict(finished)
+    slots = 1
+    interrupted = False
+    bar = _progress(len(case_list), skipped, progress)
+    try:
+        if serial or not todo:
+            records.update(run_serial(todo, journal, bar))
+        else:
+            slots = start_ray(address, workers)
+            records.update(run_ray(todo, journal, bar, slots))
+    except KeyboardInterrupt:
+        interrupted = True
+        records = journal.read()
+    finally:
+        bar.close()
+        journal.close()
+        if not serial and todo:
+            import ray
+
+            ray.shutdown()
+    ran = sum(1 for case in todo if case.case_id in records)
+    return SweepOutcome(total=len(case_list), skipped=skipped, ran=ran, records=records,
+                        wall_s=time.perf_counter() - start, workers=slots,
+                        interrupted=interrupted)
