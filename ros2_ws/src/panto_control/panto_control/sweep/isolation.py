@@ -15,6 +15,7 @@ re-executed process does. :data:`ENV_FLAG` marks the isolated process.
 
 from __future__ import annotations
 
+import contextlib
 import fcntl
 import os
 import shutil
@@ -22,6 +23,7 @@ import socket
 import struct
 import subprocess
 import sys
+import time
 
 ENV_FLAG = 'PANTO_SWEEP_ISOLATED'
 SIOCGIFFLAGS, SIOCSIFFLAGS, IFF_UP = 0x8913, 0x8914, 0x1
@@ -81,3 +83,59 @@ def reexec_isolated(argv: list) -> str:
 def in_isolation() -> bool:
     """True in a process re-executed by :func:`reexec_isolated`."""
     return os.environ.get(ENV_FLAG) == '1'
+
+
+@contextlib.contextmanager
+def loopback_cluster(port: int, nodes=(('127.0.0.2', 1), ('127.0.0.3', 1)), log_dir='.',
+                     timeout: float = 90.0):
+    """A Ray cluster of ``ray start --block`` nodes on loopback addresses (tests, benchmarks).
+
+    Run it inside a loopback-only namespace (see :func:`isolated_command`). The first node is
+    the head (GCS on ``address:port``); each node gets its CPU count. Token authentication
+    with a fresh token: yields ``(address, env)``, ``env`` being what a driver needs. Every
+    node is stopped by its process id (SIGTERM, then SIGKILL) at the end.
+    """
+    import secrets
+
+    ray_cli = os.path.join(os.path.dirname(sys.executable), 'ray')
+    env = dict(os.environ, RAY_AUTH_MODE='token', RAY_AUTH_TOKEN=secrets.token_hex(32),
+               RAY_USAGE_STATS_ENABLED='0')
+    head = f'{nodes[0][0]}:{port}'
+    procs = []
+    try:
+        for i, (ip, cpus) in enumerate(nodes):
+            role = ['--head', f'--port={port}', '--include-dashboard=false'] if i == 0 \
+                else [f'--address={head}']
+            log = open(os.path.join(log_dir, f'ray_node_{ip}.log'), 'w+', encoding='utf-8')
+            procs.append((subprocess.Popen(
+                [ray_cli, 'start', *role, f'--node-ip-address={ip}', f'--num-cpus={cpus}',
+                 '--disable-usage-stats', '--block'], stdout=log, stderr=subprocess.STDOUT,
+                env=env), log))
+            _wait_for_line(procs[-1], 'Ray runtime started', timeout)
+        yield head, env
+    finally:
+        for proc, _ in reversed(procs):
+            if proc.poll() is None:
+                proc.terminate()
+        for proc, log in reversed(procs):
+            try:
+                proc.wait(timeout=60)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait()
+            log.close()
+
+
+def _wait_for_line(entry, text, timeout):
+    proc, log = entry
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        log.seek(0)
+        if text in log.read():
+            return
+        if proc.poll() is not None:
+            log.seek(0)
+            raise RuntimeError(f'ray start exited with {proc.returncode}: '
+                               f'{" ".join(log.read().split()[-40:])}')
+        time.sleep(0.2)
+    raise RuntimeError(f'ray start: no "{text}" within {timeout:g} s')

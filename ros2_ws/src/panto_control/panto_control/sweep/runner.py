@@ -59,7 +59,7 @@ def run_serial(todo, journal, bar) -> dict:
     """Run the cases one after the other in this process."""
     records = {}
     for case in todo:
-        record = sweep_cases.run_case(case)
+        record = dict(sweep_cases.run_case(case), worker=f'local:{os.getpid()}')
         journal.append(record)
         records[case.case_id] = record
         bar.update(1)
@@ -67,7 +67,11 @@ def run_serial(todo, journal, bar) -> dict:
 
 
 def _run_case_task(case):
-    return sweep_cases.run_case(case)
+    import ray
+
+    record = sweep_cases.run_case(case)
+    record['worker'] = f'{ray.util.get_node_ip_address()}:{os.getpid()}'
+    return record
 
 
 def start_ray(address, workers):
@@ -128,13 +132,14 @@ def run_sweep(case_list, out_dir, *, serial=False, address=None, workers=None,
     journal = Journal(out_dir)
     finished = journal.finished()
     todo = pending_cases(case_list, finished)
-    skipped = len(case_list) - len(todo)
+    unique = len({case.case_id for case in case_list})
+    skipped = unique - len(todo)
     progress = sys.stderr.isatty() if progress is None else progress
     start = time.perf_counter()
     records = dict(finished)
     slots = 1
     interrupted = False
-    bar = _progress(len(case_list), skipped, progress)
+    bar = _progress(unique, skipped, progress)
     try:
         if serial or not todo:
             records.update(run_serial(todo, journal, bar))
@@ -152,6 +157,6 @@ def run_sweep(case_list, out_dir, *, serial=False, address=None, workers=None,
 
             ray.shutdown()
     ran = sum(1 for case in todo if case.case_id in records)
-    return SweepOutcome(total=len(case_list), skipped=skipped, ran=ran, records=records,
+    return SweepOutcome(total=unique, skipped=skipped, ran=ran, records=records,
                         wall_s=time.perf_counter() - start, workers=slots,
                         interrupted=interrupted)
