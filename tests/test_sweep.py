@@ -48,7 +48,7 @@ grid:
 CASES = 16
 
 
-def context(params, dt, duration, control_dt=None):
+def context(dt, duration, control_dt=None):
     return ControllerContext(dt=dt, control_dt=control_dt or dt, duration=duration,
                              steps=int(round(duration / dt)), model=load_parameters())
 
@@ -57,7 +57,7 @@ def context(params, dt, duration, control_dt=None):
 @pytest.mark.unit
 def test_uncontrolled_loop_equals_the_compiled_whole_run():
     params = load_parameters().replace(duration=4.0)
-    loop = run_closed_loop(params, build_controller('none', context(params, 0.02, 4.0)),
+    loop = run_closed_loop(params, build_controller('none', context(0.02, 4.0)),
                            dt=0.02, duration=4.0)
     whole = Integrator(params).run(steps=200)
     assert np.array_equal(loop.force, whole.contact_force)
@@ -70,7 +70,7 @@ def test_feedforward_is_held_on_its_own_grid():
     """At dt = 4 ms the file's 0.02 s values hold for 5 steps each (simulate with repeats)."""
     params = load_parameters().replace(dt=0.004, duration=2.0)
     feedforward = read_feedforward(reference_feedforward_file())
-    ctx = context(params, 0.004, 2.0)
+    ctx = context(0.004, 2.0)
     loop = run_closed_loop(params, build_controller('feedforward', ctx), dt=0.004,
                            duration=2.0)
     held = np.repeat(feedforward.u[:100], 5)
@@ -84,7 +84,7 @@ def test_feedforward_is_held_on_its_own_grid():
 def test_pid_answers_the_force_of_its_own_step_like_the_lockstep_node():
     """A hand-written lockstep loop (simulator + PID node semantics) gives the same bits."""
     params = load_parameters().replace(dt=0.001, duration=1.0)
-    loop = run_closed_loop(params, build_controller('pid', context(params, 0.001, 1.0),
+    loop = run_closed_loop(params, build_controller('pid', context(0.001, 1.0),
                                                     {'kp': 40.0}), dt=0.001, duration=1.0)
     integ, law = Integrator(params), ContactForcePid(kp=40.0, dt=0.001)
     s, sd = support_stages(params, params.dt, params.steps)
@@ -102,7 +102,7 @@ def test_pid_answers_the_force_of_its_own_step_like_the_lockstep_node():
 @pytest.mark.unit
 def test_actuator_delay_shifts_the_applied_history():
     params = load_parameters().replace(dt=0.02, duration=2.0)
-    ctx = context(params, 0.02, 2.0)
+    ctx = context(0.02, 2.0)
     loop = run_closed_loop(params, build_controller('feedforward', ctx), dt=0.02,
                            duration=2.0, delay_steps=3)
     u = read_feedforward(reference_feedforward_file()).u[:100]
@@ -114,7 +114,7 @@ def test_actuator_delay_shifts_the_applied_history():
 @pytest.mark.unit
 def test_noise_reaches_only_the_measurement_and_is_seeded():
     params = load_parameters().replace(dt=0.001, duration=0.5)
-    ctx = context(params, 0.001, 0.5)
+    ctx = context(0.001, 0.5)
     runs = [run_closed_loop(params, build_controller('pid', ctx), dt=0.001, duration=0.5,
                             noise_std=2.0, seed=seed) for seed in (7, 7, 8)]
     assert np.array_equal(runs[0].force, runs[1].force)
@@ -149,7 +149,8 @@ def write(tmp_path, text, name='spec.yaml'):
 
 
 BAD_SPECS = {
-    'unknown parameter': ("controllers: [none]\ngrid: {m9: [1.0, 2.0]}\n", "unknown parameter 'm9'"),
+    'unknown parameter': ("controllers: [none]\ngrid: {m9: [1.0, 2.0]}\n",
+                          "unknown parameter 'm9'"),
     'empty list': ("controllers: [none]\ngrid: {m5: []}\n", 'empty range'),
     'empty linspace': ("controllers: [none]\ngrid: {m5: {linspace: [1.0, 2.0, 0]}}\n",
                        'empty range'),
@@ -404,7 +405,7 @@ def test_closed_loop_equals_the_pid_node_in_lockstep(spawn, tmp_path):
     forces = forces_by_step(listener)
     online = np.array([forces[k] for k in range(params.steps + 1)])
     states = {m.step: m for m in listener.messages['/pantograph/state']}
-    ctx = context(params, params.dt, params.duration)
+    ctx = context(params.dt, params.duration)
     loop = run_closed_loop(params, build_controller('pid', ctx), dt=params.dt,
                            duration=params.duration)
     assert np.abs(online - loop.force).max() <= 1e-9
