@@ -11,9 +11,11 @@ resumed. One ROS test checks the closed loop against the PID node in lockstep.
 import json
 import os
 import re
+import shutil
 import signal
 import subprocess
 import sys
+import tempfile
 import textwrap
 import time
 
@@ -236,6 +238,14 @@ def test_journal_ignores_a_torn_last_line(tmp_path):
 
 
 # ------------------------------------------------------------------------ sweeps (Ray)
+@pytest.fixture
+def ray_env(ros_env):
+    """Environment of a sweep child: Ray's session files in a private directory."""
+    scratch = tempfile.mkdtemp(prefix='panto_ray_')    # short: Ray's socket paths
+    yield dict(ros_env, RAY_TMPDIR=scratch)
+    shutil.rmtree(scratch, ignore_errors=True)
+
+
 @pytest.fixture(scope='module')
 def small_spec(tmp_path_factory):
     return write(tmp_path_factory.mktemp('spec'), SMALL_SPEC, 'small.yaml')
@@ -294,9 +304,12 @@ def our_listeners(pgid):
 @pytest.mark.ray
 @pytest.mark.slow
 def test_local_ray_sweep_equals_the_serial_loop_and_records_failures(
-        small_spec, serial_table, tmp_path, spawn):
+        small_spec, serial_table, tmp_path, spawn, ray_env):
+    if isolation.unshare_command() is None:
+        pytest.skip('no network namespace can be created here')
     out = str(tmp_path / 'ray')
-    proc = spawn(PANTO + [small_spec, '--out', out, '--workers', '2', '--no-plots'])
+    proc = spawn(PANTO + [small_spec, '--out', out, '--workers', '2', '--no-plots'],
+                 env=ray_env)
     listeners = []
     while proc.poll() is None:                    # Ray's servers: none visible out here
         listeners += our_listeners(proc.pid)
@@ -353,9 +366,10 @@ def test_two_node_loopback_cluster_gives_the_identical_table(small_spec, serial_
 @pytest.mark.ray
 @pytest.mark.slow
 def test_resume_after_sigkill_of_the_driver_skips_finished_cases(small_spec, serial_table,
-                                                                 tmp_path, spawn):
+                                                                 tmp_path, spawn, ray_env):
     out = str(tmp_path / 'resume')
-    proc = spawn(PANTO + [small_spec, '--out', out, '--workers', '2', '--no-plots'])
+    proc = spawn(PANTO + [small_spec, '--out', out, '--workers', '2', '--no-plots'],
+                 env=ray_env)
     journal = os.path.join(out, JOURNAL)
     deadline = time.monotonic() + 300
     while time.monotonic() < deadline and proc.poll() is None:
@@ -370,7 +384,7 @@ def test_resume_after_sigkill_of_the_driver_skips_finished_cases(small_spec, ser
     assert not os.path.exists(os.path.join(out, 'results.parquet'))   # killed before it
     rerun = subprocess.run(PANTO + [small_spec, '--out', out, '--workers', '2',
                                     '--no-plots'], capture_output=True, text=True,
-                           timeout=600)
+                           timeout=600, env=ray_env)
     assert rerun.returncode == 0, rerun.stderr
     assert f'{CASES - len(done)} cases run now, {len(done)} already finished' in rerun.stdout
     records = journal_records(out)

@@ -92,14 +92,18 @@ def loopback_cluster(port: int, nodes=(('127.0.0.2', 1), ('127.0.0.3', 1)), log_
 
     Run it inside a loopback-only namespace (see :func:`isolated_command`). The first node is
     the head (GCS on ``address:port``); each node gets its CPU count. Token authentication
-    with a fresh token: yields ``(address, env)``, ``env`` being what a driver needs. Every
-    node is stopped by its process id (SIGTERM, then SIGKILL) at the end.
+    with a fresh token, Ray's session files in a private temporary directory (so no other
+    Ray user of the machine finds this cluster): yields ``(address, env)``, ``env`` being
+    what a driver needs. Every node is stopped by its process id (SIGTERM, then SIGKILL) at
+    the end and the directory removed.
     """
     import secrets
+    import tempfile
 
     ray_cli = os.path.join(os.path.dirname(sys.executable), 'ray')
+    scratch = tempfile.mkdtemp(prefix='panto_ray_')     # short: Ray's socket paths
     env = dict(os.environ, RAY_AUTH_MODE='token', RAY_AUTH_TOKEN=secrets.token_hex(32),
-               RAY_USAGE_STATS_ENABLED='0')
+               RAY_USAGE_STATS_ENABLED='0', RAY_TMPDIR=scratch)
     head = f'{nodes[0][0]}:{port}'
     procs = []
     try:
@@ -124,6 +128,7 @@ def loopback_cluster(port: int, nodes=(('127.0.0.2', 1), ('127.0.0.3', 1)), log_
                 proc.kill()
                 proc.wait()
             log.close()
+        shutil.rmtree(scratch, ignore_errors=True)
 
 
 def _wait_for_line(entry, text, timeout):
