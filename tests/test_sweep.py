@@ -126,6 +126,28 @@ def test_noise_reaches_only_the_measurement_and_is_seeded():
     assert not np.array_equal(runs[0].force[1:], clean.force[1:])
 
 
+@pytest.mark.slow
+def test_optimal_feedforward_per_operating_point_beats_the_nominal_file():
+    """Issue 13: at f1 x 1.05 the nominal file is worse than no control; the optimum for the
+    case's own plant (knowledge: plant) is not, and with knowledge: model it is the file."""
+    nominal = load_parameters()
+    plant = nominal.replace(f1=1.05 * nominal.f1)
+    ctx = ControllerContext(dt=0.02, control_dt=0.02, duration=10.0, steps=500,
+                            model=nominal, plant=plant)
+    baseline = uncontrolled_force(plant, 0.02, 10.0)
+
+    def reduction(name, **settings):
+        loop = run_closed_loop(plant, build_controller(name, ctx, settings), dt=0.02,
+                               duration=10.0)
+        return force_statistics(loop.force, baseline)['reduction_pct']
+
+    shipped = reduction('feedforward')
+    assert shipped < 0.0
+    assert reduction('optimal_feedforward', knowledge='plant') > 90.0
+    assert reduction('optimal_feedforward', knowledge='model') == pytest.approx(shipped,
+                                                                                abs=2.0)
+
+
 @pytest.mark.unit
 def test_force_statistics_against_numpy():
     rng = np.random.default_rng(3)

@@ -116,7 +116,9 @@ def run(args):
     print('\n'.join(lines))
     plots = [] if args.no_plots else write_plots(spec, rows, out)
     print(f'{outcome.ran} cases run now, {outcome.skipped} already finished; '
-          f'{outcome.wall_s:.1f} s wall with {outcome.workers} worker(s); wrote {parquet}, '
+          f'{outcome.wall_s:.1f} s wall with {outcome.workers} worker(s)'
+          + (f' (Ray start {outcome.ray_start_s:.1f} s)' if outcome.ray_start_s else '')
+          + f'; wrote {parquet}, '
           f'{table}' + (f' and {len(plots)} plots in {os.path.join(out, "plots")}'
                         if plots else ''))
     if outcome.interrupted:

@@ -36,6 +36,7 @@ class SweepOutcome:
     wall_s: float
     workers: int
     interrupted: bool = False
+    ray_start_s: float = 0.0
 
 
 def _progress(total, initial, enabled):
@@ -124,39 +125,43 @@ def run_ray(todo, journal, bar, slots) -> dict:
 
 def run_sweep(case_list, out_dir, *, serial=False, address=None, workers=None,
               progress=None) -> SweepOutcome:
-    """Run every unfinished case of ``case_list`` into ``out_dir``; KeyboardInterrupt passes.
+    """Run every unfinished case of ``case_list`` into ``out_dir``.
 
-    ``progress``: tqdm bar on stderr (None: when stderr is a terminal).
+    ``progress``: tqdm bar on stderr (None: when stderr is a terminal), started once the
+    workers can take cases. SIGINT (KeyboardInterrupt) ends the run early: the outcome says
+    ``interrupted`` and holds the records journaled so far.
     """
     os.makedirs(out_dir, exist_ok=True)
     journal = Journal(out_dir)
     finished = journal.finished()
     todo = pending_cases(case_list, finished)
     unique = len({case.case_id for case in case_list})
-    skipped = unique - len(todo)
+    outcome = SweepOutcome(total=unique, skipped=unique - len(todo), ran=0,
+                           records=dict(finished), wall_s=0.0, workers=1)
     progress = sys.stderr.isatty() if progress is None else progress
+    use_ray = bool(todo) and not serial
     start = time.perf_counter()
-    records = dict(finished)
-    slots = 1
-    interrupted = False
-    bar = _progress(unique, skipped, progress)
+    bar = None
     try:
-        if serial or not todo:
-            records.update(run_serial(todo, journal, bar))
+        if use_ray:
+            outcome.workers = start_ray(address, workers)
+            outcome.ray_start_s = time.perf_counter() - start
+        bar = _progress(unique, outcome.skipped, progress)
+        if use_ray:
+            outcome.records.update(run_ray(todo, journal, bar, outcome.workers))
         else:
-            slots = start_ray(address, workers)
-            records.update(run_ray(todo, journal, bar, slots))
+            outcome.records.update(run_serial(todo, journal, bar))
     except KeyboardInterrupt:
-        interrupted = True
-        records = journal.read()
+        outcome.interrupted = True
+        outcome.records = journal.read()
     finally:
-        bar.close()
+        if bar is not None:
+            bar.close()
         journal.close()
-        if not serial and todo:
+        if use_ray:
             import ray
 
             ray.shutdown()
-    ran = sum(1 for case in todo if case.case_id in records)
-    return SweepOutcome(total=unique, skipped=skipped, ran=ran, records=records,
-                        wall_s=time.perf_counter() - start, workers=slots,
-                        interrupted=interrupted)
+    outcome.ran = sum(1 for case in todo if case.case_id in outcome.records)
+    outcome.wall_s = time.perf_counter() - start
+    return outcome
