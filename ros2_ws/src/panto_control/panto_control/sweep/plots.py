@@ -59,14 +59,16 @@ def reduction_plots(spec, rows, directory) -> list:
 
 
 def heatmaps(spec, rows, directory) -> list:
-    """For a two-parameter grid without Monte-Carlo: reduction over the grid per controller."""
+    """For a two-parameter grid without Monte-Carlo: reduction over the grid per controller
+    (``none`` left out: its reduction is zero by definition)."""
     if len(spec.grid) != 2 or spec.mc_count:
         return []
+    entries = [e for e in spec.controllers if e.name != 'none'] or list(spec.controllers)
     plt = _pyplot()
     (xname, xs), (yname, ys) = spec.grid.items()
-    fig, axes = plt.subplots(1, len(spec.controllers), squeeze=False,
-                             figsize=(4.2 * len(spec.controllers) + 1, 4))
-    for ax, entry in zip(axes[0], spec.controllers):
+    fig, axes = plt.subplots(1, len(entries), squeeze=False,
+                             figsize=(4.2 * len(entries) + 1, 4))
+    for ax, entry in zip(axes[0], entries):
         grid = np.full((len(ys), len(xs)), np.nan)
         for row in _ok(rows, entry.label):
             grid[ys.index(row[yname]), xs.index(row[xname])] = row['reduction_pct']
