@@ -187,6 +187,8 @@ BAD_SPECS = {
                             "{k3: {distribution: normal, low: 1.0}}}\n", 'takes mean and std'),
     'unknown controller': ("controllers: [none, lqr]\n", "unknown controller 'lqr'"),
     'unknown setting': ("controllers: [{name: pid, kq: 1.0}]\n", 'unknown setting(s) kq'),
+    'bad choice': ("controllers: [{name: optimal_feedforward, knowledge: oracle}]\n",
+                   'must be one of model, plant'),
     'bad grid': ("controllers: [none]\nrun: {dt: 0.003, duration: 1.0}\n", 'whole number'),
 }
 

@@ -30,7 +30,8 @@ def register(subparsers):
                              'the same DIR resumes')
     parser.add_argument('--address', metavar='ADDR', default=None,
                         help='Ray cluster to join (HOST:PORT of a `ray start --head`); '
-                             'default: $RAY_ADDRESS, else a local instance')
+                             'default: $RAY_ADDRESS, else (or with "local") a local '
+                             'instance')
     parser.add_argument('--workers', type=int, metavar='N', default=None,
                         help='parallel cases (local: CPUs of the local instance, default '
                              'all cores; cluster: cases in flight, default its CPUs)')
@@ -85,6 +86,7 @@ def _prepare(args):
 def run(args):
     spec, case_list, out = _prepare(args)             # a bad SPEC stops here, nothing ran
     address = args.address or os.environ.get('RAY_ADDRESS') or None
+    address = None if address == 'local' else address        # 'local': the default
     if not args.serial and not address and not args.no_isolate:
         _isolate(args)
     from panto_control.sweep import results

@@ -79,8 +79,9 @@ class ControllerType:
     """A controller kind: its factory ``build(context, settings)`` and its settings.
 
     ``settings`` maps each setting to its default (its type is the default's type);
-    ``file_settings`` names the settings that are file paths ('' = the shipped default),
-    whose contents enter the content hash of a sweep case.
+    ``choices`` maps a setting to its allowed values; ``file_settings`` names the settings
+    that are file paths ('' = the shipped default), whose contents enter the content hash
+    of a sweep case.
     """
 
     name: str
@@ -88,6 +89,7 @@ class ControllerType:
     description: str
     settings: dict = field(default_factory=dict)
     file_settings: tuple = ()
+    choices: dict = field(default_factory=dict)
 
 
 BUILTIN_CONTROLLERS: dict = {}
@@ -134,6 +136,9 @@ def check_settings(name: str, settings: dict) -> dict:
                              f'{type(default).__name__}')
         if isinstance(value, float) and not math.isfinite(value):
             raise ValueError(f'controller {name!r}: setting {key} = {value!r} must be finite')
+        if key in kind.choices and value not in kind.choices[key]:
+            raise ValueError(f'controller {name!r}: setting {key} = {value!r} must be one of '
+                             f'{", ".join(map(str, kind.choices[key]))}')
         merged[key] = value
     return merged
 
@@ -192,9 +197,6 @@ def _build_optimal_feedforward(context, settings):
     from panto_control.ocp.design import optimize_feedforward
     from panto_control.ocp.problem import load_config
 
-    if settings['knowledge'] not in ('model', 'plant'):
-        raise ValueError(f'optimal_feedforward: knowledge = {settings["knowledge"]!r} must be '
-                         f'model or plant')
     params = context.plant if settings['knowledge'] == 'plant' else context.model
     config = load_config(settings['config'] or None, horizon=context.duration,
                          max_iter=settings['max_iter'] or None)
@@ -216,7 +218,8 @@ _register(ControllerType(
     'optimal_feedforward', _build_optimal_feedforward,
     'optimize the feedforward for the controller model (knowledge: model) or for the case\'s '
     'plant (knowledge: plant, an oracle per operating point), then play it',
-    settings={'config': '', 'max_iter': 0, 'knowledge': 'model'}, file_settings=('config',)))
+    settings={'config': '', 'max_iter': 0, 'knowledge': 'model'}, file_settings=('config',),
+    choices={'knowledge': ('model', 'plant')}))
 
 
 # ---------------------------------------------------------------------------- the loop
