@@ -348,8 +348,8 @@ def test_local_ray_sweep_equals_the_serial_loop_and_records_failures(
     assert [table['m5'][i] for i in failed] == [-7.5] * (CASES // 2)   # the others finished
     assert all("'m5' = -7.5 kg: must be > 0" in table['error'][i] for i in failed)
     assert all(np.isfinite(table['std_F'][i]) for i in range(CASES) if i not in failed)
-    workers = {r['worker'] for r in journal_records(out)}
-    assert len(workers) >= 2 and not any(w.startswith('local:') for w in workers)
+    nodes = {r['worker'].split(':')[0] for r in journal_records(out)}
+    assert nodes == {isolation.NODE_ADDRESS}        # Ray workers ran them, on the loopback
 
 
 CLUSTER_SCRIPT = """
