@@ -123,3 +123,13 @@ def python_child(spawn):
         return spawn([sys.executable, '-c', code, *map(str, args)], **kwargs)
 
     return _python_child
+
+
+def pytest_collection_modifyitems(config, items):
+    """Mark each test `ros` (it uses the ROS environment of child processes) or `unit`."""
+    for item in items:
+        marks = {mark.name for mark in item.iter_markers()}
+        if 'ros' in marks or 'unit' in marks:
+            continue
+        item.add_marker(pytest.mark.ros if 'ros_env' in item.fixturenames
+                        else pytest.mark.unit)

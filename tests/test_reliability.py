@@ -9,12 +9,12 @@ import time
 
 import numpy as np
 import pytest
-from panto_msgs.msg import ActuatorCommand
+from hil_helpers import TOPICS, Listener, finish, node_cmd, start_run, wait_all
 from rcl_interfaces.msg import Parameter as ParameterMsg
 from rcl_interfaces.msg import ParameterType, ParameterValue
 from rcl_interfaces.srv import GetParameters, SetParameters
 
-from hil_helpers import TOPICS, Listener, finish, node_cmd, start_run, wait_all
+from panto_msgs.msg import ActuatorCommand
 from panto_sim.formats.feedforward import Feedforward, FeedforwardFileError, read_feedforward
 from panto_sim.model.integrator import simulate
 from panto_sim.model.params import default_parameter_file, load_parameters
@@ -256,6 +256,7 @@ def test_catenary_killed_mid_run(spawn, tmp_path, mode):
     assert int(values['support_missed']) > 0
 
 
+@pytest.mark.ros
 def test_simulator_sigint_shuts_everything_down_and_finalizes_the_recording(tmp_path):
     """SIGINT to the simulator mid-run: all nodes exit, the MCAP is finalized."""
     from panto_sim.recording.reader import open_run
@@ -310,6 +311,7 @@ def test_feedforward_file_errors_are_clear(tmp_path):
 
 
 @pytest.mark.slow
+@pytest.mark.ros
 def test_sixty_second_lockstep_run_with_recorder_loses_nothing(tmp_path):
     """60 s at dt = 1 ms with the recorder: every message of every topic is in the file."""
     from panto_sim.recording.reader import open_run
@@ -329,10 +331,11 @@ def test_sixty_second_lockstep_run_with_recorder_loses_nothing(tmp_path):
     assert 'error' not in recorder_log.lower(), recorder_log
 
 
+@pytest.mark.ros
 def test_two_runs_on_different_domains_do_not_interfere(tmp_path):
     """Two lockstep runs at once, different controllers and domains, each as if alone."""
-    from panto_sim.recording.reader import open_run
     from panto_sim.hil.orchestrate import allocate_domain
+    from panto_sim.recording.reader import open_run
     (domain_a, lock_a), (domain_b, lock_b) = allocate_domain(), allocate_domain()
     runs = {}
     for name, controller, domain in (('a', 'none', domain_a), ('b', 'feedforward', domain_b)):
@@ -358,6 +361,7 @@ def test_two_runs_on_different_domains_do_not_interfere(tmp_path):
         assert np.abs(forces - expected[name]).max() <= 1e-6
 
 
+@pytest.mark.ros
 def test_panto_run_survives_a_killed_controller_and_records_it(tmp_path):
     """Through `panto run`: the controller dies mid-run, the run and its recording complete."""
     from panto_sim.recording.reader import open_run

@@ -6,13 +6,16 @@ import subprocess
 import sys
 
 import numpy as np
+import pytest
 
 from panto_sim.formats.feedforward import read_feedforward
 from panto_sim.model.integrator import simulate
-from panto_sim.recording.reader import open_run
 from panto_sim.model.params import load_parameters
+from panto_sim.recording.reader import open_run
 
 
+@pytest.mark.ros
+@pytest.mark.slow
 def test_study_runs_the_paper_study_end_to_end(tmp_path):
     out = tmp_path / 'study'
     result = subprocess.run([sys.executable, '-m', 'panto_sim.cli.main', 'study', '--out', str(out)],
