@@ -37,5 +37,8 @@ setup(
         ],
         'panto.commands': [f'{name} = panto_control.cli.{name}' for name in (
             'study', 'optimize', 'compare')],
+        'panto.node_settings': [
+            'feedforward = panto_control.nodes.feedforward:SETTING_NAMES',
+            'contact_force_pid = panto_control.nodes.contact_force_pid:PID_PARAMETERS'],
     },
 )

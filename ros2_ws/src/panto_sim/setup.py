@@ -40,5 +40,10 @@ setup(
         # the panto command line (panto_sim.cli.main) is assembled from this group
         'panto.commands': [f'{name} = panto_sim.cli.{name}' for name in (
             'smoke', 'simulate', 'run', 'replay', 'resimulate', 'rrd', 'report', 'recover')],
+        # the settings of each node (a shared parameter file may hold its peers' settings)
+        'panto.node_settings': [
+            'simulator = panto_sim.hil.settings:PLANT_SETTINGS',
+            'catenary = panto_sim.nodes.catenary:SETTINGS',
+            'recorder = panto_sim.nodes.recorder:SETTING_NAMES'],
     },
 )

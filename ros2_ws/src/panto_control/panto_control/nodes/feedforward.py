@@ -23,6 +23,10 @@ from panto_sim.ros.qos import CLOCK_TICK_QOS, CLOCK_TOPIC, COMMAND_TOPIC, STREAM
 from panto_sim.ros.parameters import check_unknown, declare, declare_model_parameters
 
 
+#: The node's settings (besides the model's dt and duration).
+SETTING_NAMES = ('feedforward_file', 'lookahead')
+
+
 class FeedforwardNode(Node):
     """Publishes the command of every simulator step from an offline feedforward file."""
 
@@ -34,7 +38,7 @@ class FeedforwardNode(Node):
                        '(default: the shipped feedforward_reference.csv)', read_only=True)
         self.lookahead = declare(self, 'lookahead', 10, 'steps published ahead of the '
                                  'simulation clock [-]', read_only=True, int_range=(0, 1000))
-        check_unknown(self, ('feedforward_file', 'lookahead'))
+        check_unknown(self, SETTING_NAMES)
         self.path = path or reference_feedforward_file()
         self.feedforward = read_feedforward(self.path)          # FeedforwardFileError
         self.feedforward.check_fits(grid.dt, grid.duration)

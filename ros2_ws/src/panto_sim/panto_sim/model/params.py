@@ -11,6 +11,7 @@ damping coefficients [N s/m], frequencies [Hz], times [s].
 from __future__ import annotations
 
 import dataclasses
+import functools
 import hashlib
 import json
 import math
@@ -94,7 +95,7 @@ class PantographParameters:
             if isinstance(value, bool) or not isinstance(value, (int, float)):
                 raise ParameterError(
                     f'parameter {f.name!r}: expected a number [{f.metadata["unit"]}], '
-                    f'got {type(value).__name__} {value!r}')
+                    f'got {type(value).__name__} {str(value)[:QUOTE]!r}')
             value = float(value)
             object.__setattr__(self, f.name, value)
             if not math.isfinite(value):
@@ -203,22 +204,81 @@ def package_share(package: str = 'panto_sim') -> str:
         return os.path.join(source, package)
 
 
+@functools.lru_cache(maxsize=1)
+def reference_parameters() -> 'PantographParameters':
+    """The reference set, read from ``config/pantograph.yaml`` (tested equal to the defaults)."""
+    return load_parameters(default_parameter_file())
+
+
 def default_parameter_file() -> str:
     """Path of the reference parameter file ``config/pantograph.yaml``."""
     return os.path.join(package_share(), 'config', 'pantograph.yaml')
+
+
+#: Largest parameter file read [bytes] (the reference file is about 2 KiB).
+MAX_PARAMETER_FILE = 1 << 20
+#: Longest piece of a file quoted in an error [characters].
+QUOTE = 80
+
+
+def _yaml_loader():
+    """A safe YAML loader that reads numbers as ROS 2 does and refuses duplicate keys.
+
+    PyYAML follows YAML 1.1, where ``1.0e12`` (no exponent sign) is a string; ROS 2's
+    parameter parser reads it as a double, so the 1.2 float rule is added.  A key given
+    twice (the last would silently win) is an error.
+    """
+    import re
+
+    import yaml
+
+    class Loader(yaml.SafeLoader):
+        pass
+
+    Loader.add_implicit_resolver('tag:yaml.org,2002:float', re.compile(
+        r'^[-+]?(?:[0-9][0-9_]*\.[0-9_]*|\.[0-9_]+|[0-9][0-9_]*)[eE][-+]?[0-9]+$'),
+        list('-+0123456789.'))
+
+    def mapping(loader, node, deep=False):
+        seen = set()
+        for key_node, _ in node.value:
+            key = loader.construct_object(key_node, deep=deep)
+            if key in seen:
+                raise yaml.constructor.ConstructorError(
+                    None, None, f'duplicate key {str(key)[:QUOTE]!r}', key_node.start_mark)
+            seen.add(key)
+        return loader.construct_mapping(node, deep=deep)
+
+    Loader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, mapping)
+    return Loader
 
 
 def read_ros_parameter_file(path: str) -> dict:
     """The ``ros__parameters`` mapping of a ROS 2 parameter file (first node entry)."""
     import yaml
 
+    if os.path.isdir(path):
+        raise ParameterError(f'parameter file {path!r} is a directory')
     if not os.path.isfile(path):
         raise ParameterError(f'parameter file {path!r} does not exist')
+    if os.path.getsize(path) > MAX_PARAMETER_FILE:
+        raise ParameterError(f'parameter file {path!r} is {os.path.getsize(path)} bytes; a '
+                             f'parameter file is at most {MAX_PARAMETER_FILE} bytes')
     try:
         with open(path, encoding='utf-8') as stream:
-            document = yaml.safe_load(stream)
+            document = yaml.load(stream, Loader=_yaml_loader())  # noqa: S506 - safe loader
+    except UnicodeDecodeError as exc:
+        raise ParameterError(f'parameter file {path!r} is not UTF-8 text (byte '
+                             f'{exc.start})') from None
+    except OSError as exc:
+        raise ParameterError(f'parameter file {path!r} cannot be read: '
+                             f'{exc.strerror}') from None
     except yaml.YAMLError as exc:
-        raise ParameterError(f'parameter file {path!r} is not valid YAML: {exc}') from None
+        where = getattr(exc, 'problem_mark', None)
+        line = f' (line {where.line + 1})' if where is not None else ''
+        problem = getattr(exc, 'problem', None) or str(exc)
+        raise ParameterError(f'parameter file {path!r} is not valid YAML{line}: '
+                             f'{str(problem)[:4 * QUOTE]}') from None
     if not isinstance(document, dict) or not document:
         raise ParameterError(f'parameter file {path!r}: expected "<node>: ros__parameters:"')
     for node_name, entry in document.items():

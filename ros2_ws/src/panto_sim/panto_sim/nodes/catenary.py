@@ -3,25 +3,33 @@
 On every ``/clock`` tick t_k of the simulator it publishes ``/catenary/support`` for the
 steps up to k + ``lookahead`` not yet published: s, s_dot, s_ddot at t_j and the RK4 stage
 samples at t_j + dt/2 and t_j + dt. With ``lookahead`` >= 1 the sample of a step is there
-before the simulator needs it, so lockstep runs do not wait a round trip for it.
+before the simulator needs it, so lockstep runs do not wait a round trip for it.  The time
+grid (dt, duration) follows the simulator's run description (``/pantograph/run_info``).
 """
 
 from __future__ import annotations
 
+import json
 import sys
+
 import numpy as np
-from panto_msgs.msg import CatenaryState
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
+from std_msgs.msg import String
 
+from panto_msgs.msg import CatenaryState
 from panto_sim.hil.core import TickFollower, stamp_of_step
+from panto_sim.hil.settings import Setting
+from panto_sim.model.params import PantographParameters
 from panto_sim.model.reference import support_motion
 from panto_sim.ros.node_main import run_node
-from panto_sim.model.params import PantographParameters
-from panto_sim.ros.qos import CLOCK_TICK_QOS, CLOCK_TOPIC, STREAM_QOS, SUPPORT_TOPIC
-from panto_sim.ros.parameters import check_unknown, declare, declare_model_parameters
+from panto_sim.ros.parameters import check_unknown, declare_model_parameters, declare_setting
+from panto_sim.ros.qos import (CLOCK_TICK_QOS, CLOCK_TOPIC, LATCHED_QOS, RUN_INFO_TOPIC,
+                               STREAM_QOS, SUPPORT_TOPIC)
 
 SUPPORT_PARAMETERS = ('S1', 'S2', 'f1', 'f2', 'dt', 'duration')
+SETTINGS = (Setting('lookahead', 10, 'steps published ahead of the simulation clock [-]',
+                    int_range=(0, 1000)),)
 
 
 class CatenaryNode(Node):
@@ -31,17 +39,34 @@ class CatenaryNode(Node):
         super().__init__('catenary')
         values = declare_model_parameters(self, SUPPORT_PARAMETERS)
         self.params = PantographParameters().replace(**values)
-        self.lookahead = declare(self, 'lookahead', 10, 'steps published ahead of the '
-                                 'simulation clock [-]', read_only=True, int_range=(0, 1000))
-        check_unknown(self, ('lookahead',))
-        self.dt = self.params.dt
-        self.steps = self.params.steps
-        self.follower = TickFollower(self.dt, self.steps, self.lookahead)
+        self.lookahead = declare_setting(self, SETTINGS[0])
+        check_unknown(self, [s.name for s in SETTINGS])
+        self._grid(self.params.dt, self.params.steps)
         self.pub = self.create_publisher(CatenaryState, SUPPORT_TOPIC, STREAM_QOS)
         self.create_subscription(Clock, CLOCK_TOPIC, self._on_clock, CLOCK_TICK_QOS)
+        self.create_subscription(String, RUN_INFO_TOPIC, self._on_run_info, LATCHED_QOS)
         self.get_logger().info(
             f'support s(t) = {self.params.S1:g} sin(2 pi {self.params.f1:g} t) + '
             f'{self.params.S2:g} sin(2 pi {self.params.f2:g} t) m, dt = {self.dt:g} s')
+
+    def _grid(self, dt, steps):
+        self.dt, self.steps = dt, steps
+        self.follower = TickFollower(dt, steps, self.lookahead)
+
+    def _on_run_info(self, msg: String):
+        """Follow the simulator's time grid (its dt and duration are the run's)."""
+        try:
+            info = json.loads(msg.data)
+            dt, steps = float(info['dt']), int(info['steps'])
+        except (ValueError, KeyError, TypeError):
+            self.get_logger().warn(f'{RUN_INFO_TOPIC}: not a panto run description; ignored')
+            return
+        if (dt, steps) != (self.dt, self.steps):
+            self.get_logger().info(f'following the simulator\'s grid: dt = {dt:g} s, {steps} '
+                                   f'steps (was dt = {self.dt:g} s, {self.steps} steps)')
+            published = self.follower.published
+            self._grid(dt, steps)
+            self.follower.published = published
 
     def sample(self, k: int) -> CatenaryState:
         """The support message of step k (stage times as in integrator.stage_times)."""

@@ -49,6 +49,9 @@ DEFAULT_OFFERED = {
     '/diagnostics': qos_dict(depth=10),
     RUN_INFO_TOPIC: qos_dict(depth=1, durability='transient_local'),
 }
+#: The recorder's parameters (names; see the ParameterDescriptors below).
+SETTING_NAMES = ('output', 'topics', 'controller', 'feedforward_file', 'queue_depth',
+                 'flush_period', 'chunk_size')
 DRAIN_IDLE = 0.3  # [s] without a message that ends the drain after a stop signal
 DRAIN_MAX = 10.0  # [s] upper bound of the drain
 BATCH_TAKE = 256  # messages taken per callback beyond the executor's one

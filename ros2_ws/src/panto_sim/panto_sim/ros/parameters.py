@@ -15,7 +15,7 @@ from rclpy.exceptions import (InvalidParameterTypeException, InvalidParameterVal
                               ParameterException)
 from rclpy.parameter import Parameter
 
-from panto_sim.model.params import PantographParameters, ParameterError, default_parameter_file
+from panto_sim.model.params import PantographParameters, ParameterError, reference_parameters
 
 _TYPES = {float: Parameter.Type.DOUBLE, int: Parameter.Type.INTEGER,
           bool: Parameter.Type.BOOL, str: Parameter.Type.STRING}
@@ -63,22 +63,23 @@ def parameter_overrides(node) -> dict:
     return dict(getattr(node, '_parameter_overrides', {}) or {})
 
 
+def declare_setting(node, setting):
+    """Declare a node setting (:class:`panto_sim.hil.settings.Setting`); returns its value."""
+    return declare(node, setting.name, setting.default, setting.description,
+                   read_only=setting.read_only, float_range=setting.float_range,
+                   int_range=setting.int_range, choices=setting.choices)
+
+
 def declare_model_parameters(node, names=None) -> dict:
     """Declare model parameters (all, or ``names``) read-only; returns {name: value}.
 
-    Defaults are the reference values; when a parameter file provides any model parameter,
-    it must provide every declared one (a partial file is refused: missing names are listed).
+    Each defaults to the reference set (``config/pantograph.yaml``, read through
+    :func:`panto_sim.model.params.reference_parameters`) and may be given by ``-p`` or a
+    parameter file, alone or with others; a bad value is refused by its own rule.
     """
     names = list(names or PantographParameters.names())
-    reference = PantographParameters()
+    reference = reference_parameters()
     given = parameter_overrides(node)
-    provided = [n for n in PantographParameters.names() if n in given]
-    if provided:
-        missing = [n for n in names if n not in given]
-        if missing:
-            raise ParameterError(
-                f'parameter file lacks model parameter(s) {", ".join(missing)} '
-                f'(see the reference {default_parameter_file()})')
     values = {}
     for name in names:
         meta = PantographParameters.describe(name)
@@ -101,17 +102,21 @@ def declare_model_parameters(node, names=None) -> dict:
     return values
 
 
-#: Settings of every panto node: a shared ``/**`` parameter file may hold any of them, and a
-#: node ignores the ones meant for its peers.
-PANTO_NODE_SETTINGS = frozenset({
-    'mode', 'real_time_factor', 'command_timeout', 'support_timeout', 'timeout_policy',
-    'expect_command', 'startup_timeout', 'wait_for_subscribers', 'u_max',
-    'command_limit_policy', 'deadline_tolerance', 'realtime_priority',     # simulator
-    'lookahead', 'feedforward_file',                                       # catenary, ff
-    'kp', 'ki', 'kd', 'setpoint',                                          # PID
-    'output', 'topics', 'controller', 'queue_depth', 'flush_period', 'chunk_size'})
+#: Entry-point group naming each panto node's settings (an iterable of names or Settings):
+#: a shared ``/**`` parameter file may hold any of them, and a node ignores its peers'.
+SETTINGS_GROUP = 'panto.node_settings'
 #: Parameters that rclpy itself understands on every node.
 RCLPY_PARAMETERS = frozenset({'use_sim_time', 'start_type_description_service'})
+
+
+def panto_node_settings() -> set:
+    """The setting names of every installed panto node (from :data:`SETTINGS_GROUP`)."""
+    from importlib.metadata import entry_points
+
+    names = set()
+    for entry in entry_points(group=SETTINGS_GROUP):
+        names.update(getattr(s, 'name', s) for s in entry.load())
+    return names
 
 
 def check_unknown(node, allowed) -> None:
@@ -120,7 +125,7 @@ def check_unknown(node, allowed) -> None:
     Model parameters, ``allowed``, the settings of the other panto nodes, rclpy's own
     parameters and ``qos_overrides.*`` pass.
     """
-    known = set(PantographParameters.names()) | set(allowed) | PANTO_NODE_SETTINGS | \
+    known = set(PantographParameters.names()) | set(allowed) | panto_node_settings() | \
         RCLPY_PARAMETERS
     unknown = sorted(name for name in set(parameter_overrides(node)) - known
                      if not name.startswith('qos_overrides.'))

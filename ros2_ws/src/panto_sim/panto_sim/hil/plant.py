@@ -1,0 +1,464 @@
+"""The hardware-in-the-loop plant loop: the simulator's step sequence and its input policies.
+
+ROS-free.  At every step k (t_k = k dt, simulation time) the loop
+
+1. publishes the clock t_k (the peers follow it);
+2. takes the support sample of step k (RK4 stage values at t_k, t_k + dt/2, t_k + dt);
+3. publishes the contact force F_k (eq. 88);
+4. takes the command u_k stamped t_k (held over [t_k, t_k + dt)), publishes the state with
+   that u and integrates to t_{k+1} (RK4 + coordinate partitioning).
+
+``lockstep`` waits for the inputs of every step (deterministic); ``realtime`` paces the steps
+to the wall clock and uses the newest inputs (zero-order hold).  A missing input is handled
+by the timeout policy (hold, zero, stop); commands pass the :class:`CommandGate` (one
+saturation rule for every path).  The transport is a :class:`PlantIO` (the simulator node, or
+a test double), so the policies are unit-tested without ROS.
+"""
+
+from __future__ import annotations
+
+import gc
+import os
+import time
+from typing import Protocol
+
+import numpy as np
+
+from panto_sim.hil.core import POLICY_HOLD, POLICY_STOP, CommandGate, RunStats, StepBuffer
+from panto_sim.hil.settings import PlantSettings
+from panto_sim.model.integrator import Integrator, SimulationError
+
+#: Wall time after the discovery conditions hold before the first step [s] (endpoint match).
+DISCOVERY_SETTLE = 0.5
+#: Lockstep: re-publish the tick of a step whose support has not come after this long [s].
+RETRIGGER = 0.1
+#: Realtime: sleep through the executor until this long before a deadline, then spin [s].
+SPIN_MARGIN = 0.0003
+DIAGNOSTICS_PERIOD = 1.0  # [s] wall clock
+#: Marks an input of a step that was received but refused (the policy applies at once).
+REJECTED = object()
+#: Diagnostic levels (the values of diagnostic_msgs/DiagnosticStatus).
+OK, WARN, ERROR = 0, 1, 2
+
+
+class RunStopped(RuntimeError):
+    """The run cannot go on (timeout policy ``stop``, a refused input, cross-talk)."""
+
+
+class RunInterrupted(Exception):
+    """SIGINT/SIGTERM arrived: the run ends cleanly after the current step."""
+
+
+class PlantIO(Protocol):
+    """What the plant loop needs from its transport (the simulator node implements it)."""
+
+    stop_requested: str | None
+
+    def spin_once(self, timeout: float) -> None: ...           # deliver pending inputs
+    def publish_clock(self, k: int) -> None: ...
+    def publish_force(self, k: int, force: float) -> None: ...
+    def publish_state(self, k, z, force, s, s_dot, u, violation) -> None: ...
+    def publish_diagnostics(self, k: int, level: int, message: str, values: dict) -> None: ...
+    def publish_run_info(self, info: dict) -> None: ...
+    def input_publishers(self, what: str) -> list: ...  # node names; 'support', 'command'
+    def state_subscribers(self) -> int: ...
+    def log(self, level: str, text: str) -> None: ...         # 'info', 'warn', 'error'
+
+
+def _same(a, b) -> bool:
+    """Whether two input values (a float, or (s3, sd3) arrays) are equal."""
+    if isinstance(a, tuple):
+        return all(np.array_equal(x, y) for x, y in zip(a, b))
+    return a == b
+
+
+def taylor_stages(s, s_dot, s_ddot, dt):
+    """Stage samples (s3, sd3) from one sample by second-order Taylor expansion."""
+    h = np.array([0.0, 0.5 * dt, dt])
+    return s + s_dot * h + 0.5 * s_ddot * h ** 2, s_dot + s_ddot * h
+
+
+class Plant:
+    """The plant of a HIL run: inputs by step, the policies, the paced or lockstep loop.
+
+    Parameters
+    ----------
+    params : PantographParameters
+        Model, time grid (dt, duration) and initial state.
+    settings : PlantSettings
+        The node settings (mode, timeouts, policies, limits).
+    io : PlantIO
+        Transport of inputs and outputs.
+    """
+
+    def __init__(self, params, settings: PlantSettings, io: PlantIO):
+        self.params, self.settings, self.io = params, settings, io
+        self.integrator = Integrator(params)
+        self.dt, self.steps = params.dt, params.steps
+        self.gate = CommandGate(u_max=settings.u_max, limit_policy=settings.command_limit_policy)
+        self.commands = StepBuffer()
+        self.support = StepBuffer()
+        self.stats = RunStats(dt=self.dt)
+        self.commanded = settings.expect_command
+        self.level, self.message = OK, 'running'
+        self._window = {}                 # what went wrong since the last diagnostics
+        self._rejections = {}
+        self._silent = False              # a command timed out; none has come since
+        self._last_warning = -1.0
+        self.reanchor = False
+        self.k = 0                        # the step in progress
+        self.crosstalk = None             # why inputs of another run were seen
+
+    # ------------------------------------------------------------------ inputs
+    def warn(self, text):
+        """A warning at most once per second (rclpy's throttling inspects the stack: slow)."""
+        now = time.monotonic()
+        if now - self._last_warning >= 1.0:
+            self._last_warning = now
+            self.io.log('warn', text)
+
+    def on_support(self, step: int, step_dt: float, s, s_dot, s_ddot, s_half=0.0,
+                   s_dot_half=0.0, s_end=0.0, s_dot_end=0.0) -> None:
+        """A support sample for ``step``: stage values of this grid, or one sample (Taylor)."""
+        if step_dt > 0 and abs(step_dt - self.dt) <= 1e-9 * self.dt:
+            s3, sd3 = np.array([s, s_half, s_end]), np.array([s_dot, s_dot_half, s_dot_end])
+        elif step_dt > 0:                              # stage samples of another grid
+            self.support.put(step, REJECTED)
+            self._rejections[step] = (f'support stage samples for step_dt = {step_dt:g} s, '
+                                      f'the simulator runs dt = {self.dt:g} s')
+            return
+        else:                                          # a plain sample: Taylor, reported
+            s3, sd3 = taylor_stages(s, s_dot, s_ddot, self.dt)
+            self.stats.support_taylor += 1
+        if np.all(np.isfinite(s3)) and np.all(np.isfinite(sd3)):
+            if not self._crosstalk('support', step, self.support, (s3, sd3)):
+                self.support.put(step, (s3, sd3))
+        else:
+            self.support.put(step, REJECTED)
+            self._rejections[step] = 'non-finite support sample'
+
+    def on_command(self, step: int, force: float) -> None:
+        """A command for ``step`` [N]; late ones are counted as stale and ignored."""
+        if step <= self.commands.consumed_upto:
+            self.commands.put(step, None)
+            return
+        self.commanded = True
+        self._silent = False
+        value, reason = self.gate.filter(force)
+        if self._crosstalk('command', step, self.commands, REJECTED if value is None
+                           else value):
+            return
+        if value is None:                 # the policy applies at once for this step
+            self.warn(reason)
+            self.commands.put(step, REJECTED)
+            return
+        self.commands.put(step, value)
+
+    # ------------------------------------------------------------------ waiting
+    def spin_until(self, predicate, timeout, retrigger=None) -> bool:
+        """Spin until ``predicate()`` or the timeout [s]; ``retrigger()`` every RETRIGGER s.
+
+        Re-publishing the tick of a step is harmless (the peers publish each step once)
+        and recovers a tick lost while a peer's subscription was still being matched.
+        """
+        start = time.monotonic()
+        deadline, next_retrigger = start + timeout, start + RETRIGGER
+        while not predicate():
+            if self.io.stop_requested:
+                raise RunInterrupted(self.io.stop_requested)
+            now = time.monotonic()
+            remaining = deadline - now
+            if remaining <= 0:
+                return False
+            if retrigger is not None and now >= next_retrigger:
+                next_retrigger = now + RETRIGGER
+                self.stats.retriggers += 1
+                retrigger()
+            self.io.spin_once(min(remaining, 0.05))
+        return True
+
+    def _lockstep_support(self, k):
+        gone = self.stats.support_missed > 0 and not self.io.input_publishers('support')
+        timeout = 0.0 if gone else self.settings.support_timeout
+        if not self.spin_until(lambda: self.support.has(k), timeout,
+                               retrigger=lambda: self.io.publish_clock(k)):
+            return None
+        value = self.support.take(k)
+        if value is REJECTED:
+            raise RunStopped(self._rejections.pop(k, 'support sample refused'))
+        return value
+
+    def support_for(self, k, last):
+        """(s3, sd3) for step k, applying the mode's rules; ``last`` the previous one."""
+        if self.settings.mode == 'lockstep':
+            value = self._lockstep_support(k)
+        else:
+            found = self.support.latest_at_or_before(k)
+            value = self.support.take(k) if found is not None and found[0] == k else None
+        if value is not None and value is not REJECTED:
+            return value
+        self.stats.support_missed += 1
+        if last is None and self.settings.mode == 'lockstep':
+            raise RunStopped(f'no support sample for step {k} (t = {k * self.dt:.6f} s) and '
+                             f'none before it to hold')
+        return self.apply_policy('support', k, last)
+
+    def _lockstep_command(self, k):
+        """The command of step k, waiting for it unless its publisher is gone or silent."""
+        gone = self.stats.commands_missed > 0 and not self.io.input_publishers('command')
+        timeout = 0.0 if gone or self._silent else self.settings.command_timeout
+        if self.spin_until(lambda: self.commands.has(k), timeout):
+            return self.commands.take(k)
+        # a controller that let a timeout pass is silent until its next command: the
+        # following steps apply the policy at once instead of waiting a timeout each
+        self._silent = True
+        return None
+
+    def command_for(self, k, last):
+        """u_k [N] for step k, applying the mode's rules; ``last`` the previous one."""
+        settings = self.settings
+        if settings.mode == 'lockstep':
+            if not self.commanded:
+                return 0.0
+            value = self._lockstep_command(k)
+            if value is not None and value is not REJECTED:
+                self.stats.commands_used += 1
+                return value
+        else:
+            found = self.commands.latest_at_or_before(k)
+            fresh = found is not None and found[1] is not REJECTED and \
+                (k - found[0]) * self.dt <= settings.command_timeout + 1e-12
+            if fresh:
+                self.stats.commands_used += 1
+                return found[1]
+            if not self.commanded:
+                return 0.0
+            if found is not None and found[1] is not REJECTED:   # stale: held, reported
+                last = found[1]
+        self.stats.commands_missed += 1
+        return self.apply_policy('command', k, last)
+
+    def apply_policy(self, what, k, last):
+        """The value of a missing input: the held one, zero, or stop (``timeout_policy``)."""
+        policy = self.settings.timeout_policy if self.settings.mode == 'lockstep' \
+            else POLICY_HOLD
+        self.warn(f'step {k}: no {what} for t = {k * self.dt:.6f} s; policy {policy}')
+        self._window.setdefault(what, f'{what} missing (policy {policy})')
+        if policy == POLICY_STOP:
+            raise RunStopped(f'no {what} for step {k} (t = {k * self.dt:.6f} s) within the '
+                             f'timeout; timeout_policy = stop')
+        if what == 'command':
+            return last if policy == POLICY_HOLD else 0.0
+        if policy == POLICY_HOLD and last is not None:
+            return np.full(3, last[0][-1]), np.zeros(3)   # support frozen where it was
+        return np.zeros(3), np.zeros(3)
+
+    # ------------------------------------------------------------------ run integrity
+    def _crosstalk(self, what: str, step: int, buffer: StepBuffer, value) -> bool:
+        """Note inputs that only another run's nodes can have sent; True if so.
+
+        Two different values for one step mean two publishers (a second run or tool on
+        this ROS domain); so does any command when the run has no controller.  The loop
+        stops the run at its next step (a callback cannot raise into it).
+        """
+        if what == 'command' and self.settings.command_publishers == 0:
+            reason = 'a command arrived, but the run has no controller'
+        else:
+            pending = buffer.items.get(step)
+            if pending is None or pending is REJECTED or value is REJECTED or \
+                    _same(pending, value):
+                return False
+            reason = f'two different {what} values for step {step}'
+        self.crosstalk = self.crosstalk or (f'cross-talk: {reason}: another run or tool '
+                                            f'publishes on this ROS domain')
+        return True
+
+    def diagnostics(self, k: int) -> None:
+        """Publish the status of the recent window (level) and the run's totals (values)."""
+        if self.level != ERROR:
+            self.level = WARN if self._window else OK
+            self.message = '; '.join(self._window.values()) if self._window else 'running'
+        self._window = {}
+        self.io.publish_diagnostics(k, self.level, self.message, self.stats_values(k))
+
+    def stats_values(self, k: int) -> dict:
+        """The counters and timing of the run (totals), for diagnostics and the report."""
+        rate, rtf = self.stats.rates()
+        st, gate = self.stats, self.gate
+        values = {
+            'mode': self.settings.mode, 'step': k, 'sim_time_s': f'{k * self.dt:.6f}',
+            'steps_total': self.steps, 'step_rate_hz': f'{rate:.1f}',
+            'real_time_factor': f'{rtf:.3f}',
+            'max_constraint_pos_m': f'{st.max_constraint_pos:.3e}',
+            'max_constraint_vel_mps': f'{st.max_constraint_vel:.3e}',
+            'commands_received': self.commands.received, 'commands_used': st.commands_used,
+            'commands_missed': st.commands_missed, 'commands_stale': self.commands.stale,
+            'commands_rejected_nonfinite': gate.rejected_nonfinite,
+            'commands_rejected_limit': gate.rejected_limit, 'commands_saturated': gate.saturated,
+            'support_received': self.support.received, 'support_missed': st.support_missed,
+            'support_taylor': st.support_taylor, 'clock_retriggers': st.retriggers,
+            'timeout_policy': self.settings.timeout_policy,
+        }
+        if self.settings.mode == 'realtime':
+            values.update({'deadline_misses': st.deadline_misses,
+                           'max_lateness_ms': f'{st.max_lateness * 1e3:.3f}',
+                           'last_lateness_ms': f'{st.last_lateness * 1e3:.3f}'})
+        return values
+
+    def input_report(self) -> str:
+        """One line: what became of the inputs (printed at the end of every run)."""
+        st, gate = self.stats, self.gate
+        return (f'input report: commands used {st.commands_used} missed {st.commands_missed} '
+                f'rejected {gate.rejected_nonfinite + gate.rejected_limit} saturated '
+                f'{gate.saturated} stale {self.commands.stale}; support missed '
+                f'{st.support_missed} taylor {st.support_taylor}')
+
+    def run_info(self) -> dict:
+        """The run description published (latched) before the first step."""
+        s = self.settings
+        return {'parameters': self.params.to_dict(), 'params_digest': self.params.digest(),
+                'mode': s.mode, 'dt': self.dt, 'duration': self.params.duration,
+                'steps': self.steps, 'timeout_policy': s.timeout_policy, 'u_max': s.u_max,
+                'command_limit_policy': s.command_limit_policy}
+
+    # ------------------------------------------------------------------ the run
+    def wait_for_peers(self) -> None:
+        """Wait (startup_timeout) for the catenary, an expected controller, subscribers."""
+        s = self.settings
+        needs = [('support publisher (panto_sim catenary)',
+                  lambda: bool(self.io.input_publishers('support')))]
+        if s.expect_command:
+            needs.append(('command publisher (controller)',
+                          lambda: bool(self.io.input_publishers('command'))))
+        if s.wait_for_subscribers:
+            needs.append((f'{s.wait_for_subscribers} state subscriber(s)',
+                          lambda: self.io.state_subscribers() >= s.wait_for_subscribers))
+        for what, check in needs:
+            if not self.spin_until(check, s.startup_timeout):
+                if s.mode == 'lockstep' or 'subscriber' in what:
+                    raise RunStopped(f'no {what} after {s.startup_timeout:g} s')
+                self.io.log('warn', f'no {what}; running without it')
+        end = time.monotonic() + DISCOVERY_SETTLE
+        while time.monotonic() < end:
+            self.io.spin_once(0.05)
+
+    def set_realtime_priority(self) -> None:
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO,
+                                  os.sched_param(self.settings.realtime_priority))
+            self.io.log('info', f'SCHED_FIFO priority {self.settings.realtime_priority}')
+        except (OSError, AttributeError) as exc:
+            self.io.log('warn', f'cannot set SCHED_FIFO priority: {exc}; normal scheduling')
+
+    def pace(self, deadline: float) -> None:
+        """Realtime: process input callbacks until the wall-clock deadline."""
+        while True:
+            remaining = deadline - time.perf_counter()
+            if remaining <= 0:
+                return
+            if remaining > SPIN_MARGIN:          # capped: signals are handled between calls
+                self.io.spin_once(min(remaining - SPIN_MARGIN, 0.05))
+            else:
+                self.io.spin_once(0.0)
+
+    def run(self) -> int:
+        """Execute the whole run; returns the exit code (0 done or interrupted, 1 failed)."""
+        try:
+            self.wait_for_peers()
+        except RunInterrupted as exc:
+            self.io.log('info', f'{exc} before the first step: nothing run')
+            return 0
+        self.io.publish_run_info(self.run_info())
+        realtime = self.settings.mode == 'realtime'
+        if realtime and self.settings.realtime_priority > 0:
+            self.set_realtime_priority()
+        # a controller is part of the run if expected or discovered by now (decided once)
+        self.commanded = self.settings.expect_command or \
+            bool(self.io.input_publishers('command'))
+        if realtime:                 # prime: publish t_0, wait for the first inputs
+            self.io.publish_clock(0)
+            self.spin_until(lambda: self.support.has(0) and (
+                not self.settings.expect_command or self.commands.has(0)),
+                self.settings.startup_timeout)
+        self.stats = RunStats(dt=self.dt)
+        if realtime:                 # no collector pauses inside the paced loop
+            gc.collect()
+            gc.freeze()
+            gc.disable()
+        self.io.log('info', 'running: first step')
+        self.k, wall0 = 0, time.perf_counter()
+        try:
+            self._loop(realtime)
+        except RunInterrupted as exc:
+            k = self.k
+            return self._finish(k, 0, f'stopped by {exc} at step {k}', WARN, 'info',
+                                f'{exc}: run interrupted at step {k} (t = {k * self.dt:.6f} s)')
+        except (SimulationError, RunStopped) as exc:
+            k = self.k
+            return self._finish(k, 1, str(exc), ERROR, 'error',
+                                f'run stopped at step {k} (t = {k * self.dt:.6f} s): {exc}')
+        finally:
+            gc.enable()
+        elapsed = time.perf_counter() - wall0
+        st = self.stats
+        timing = (f'; deadline misses {st.deadline_misses} (max lateness '
+                  f'{st.max_lateness * 1e3:.3f} ms, final {st.last_lateness * 1e3:.3f} ms)'
+                  if realtime else '')
+        return self._finish(self.steps, 0, None, None, 'info', (
+            f'run complete: {self.steps} steps in {elapsed:.3f} s wall (real-time factor '
+            f'{self.steps * self.dt / elapsed:.3f}){timing}; max constraint violation '
+            f'{st.max_constraint_pos:.1e} m'))
+
+    def _finish(self, k, code, message, level, log_level, text) -> int:
+        if level is not None:
+            self.level, self.message = level, message
+        self.io.log(log_level, text)
+        self.io.log('info', self.input_report())
+        self.diagnostics(k)
+        return code
+
+    def _loop(self, realtime: bool) -> None:
+        """The steps 0..N (the last one only publishes); ``self.k`` is the current step."""
+        integ, io, settings = self.integrator, self.io, self.settings
+        z, u, support = integ.z0.copy(), 0.0, None
+        anchor_wall, anchor_step, pace_factor = time.perf_counter(), 0, settings.real_time_factor
+        next_diag = time.monotonic() + DIAGNOSTICS_PERIOD
+        for k in range(self.steps + 1):
+            self.k = k
+            if io.stop_requested:
+                raise RunInterrupted(io.stop_requested)
+            if self.crosstalk:
+                raise RunStopped(self.crosstalk)
+            if self.reanchor:        # a new real-time factor applies from this step on
+                self.reanchor = False
+                anchor_wall = max(time.perf_counter(), anchor_wall + (k - anchor_step)
+                                  * self.dt / pace_factor)
+                anchor_step = k
+            pace_factor = settings.real_time_factor
+            deadline = anchor_wall + (k - anchor_step) * self.dt / pace_factor
+            if realtime:
+                self.pace(deadline)
+            if not (realtime and k == 0):            # t_0 was published when priming
+                io.publish_clock(k)
+            if k < self.steps:
+                support = self.support_for(k, support)
+                s_k, sd_k = support[0][0], support[1][0]
+            else:                                    # final node: end values of last step
+                s_k, sd_k = support[0][2], support[1][2]
+            force = integ.contact_force(z, s_k, sd_k)
+            violation = integ.constraint_violation(z)
+            io.publish_force(k, force)
+            if k < self.steps:
+                u = self.command_for(k, u)
+            io.publish_state(k, z, force, s_k, sd_k, u, violation)
+            if realtime:
+                self.stats.record_lateness(time.perf_counter() - deadline,
+                                           settings.deadline_tolerance)
+            self.stats.record_step(*violation)
+            if time.monotonic() >= next_diag:
+                next_diag += DIAGNOSTICS_PERIOD
+                self.diagnostics(k)
+                if realtime:
+                    gc.collect(0)        # young objects only: well below a millisecond
+            if k < self.steps:
+                z = integ.step(z, u, support[0], support[1], k)
