@@ -35,10 +35,11 @@ def pytest_configure(config):
         pytest.exit('the tests run inside panto\'s environment: use ./scripts/test [pytest args]'
                     ' or `source scripts/env.sh` first', returncode=4)
     if not os.environ.get('ROS_DOMAIN_ID'):
-        from panto_sim.hil.orchestrate import allocate_domain
+        from panto_sim.hil.orchestrate import HELD_DOMAIN_VARIABLE, allocate_domain
         domain, lock = allocate_domain()
         _DOMAIN_LOCKS.append(lock)              # held (open) for the whole session
         os.environ['ROS_DOMAIN_ID'] = str(domain)
+        os.environ[HELD_DOMAIN_VARIABLE] = str(domain)   # `panto run`s of the tests use it
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     os.environ.setdefault('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp')
 

@@ -337,6 +337,8 @@ def test_two_runs_on_different_domains_do_not_interfere(tmp_path):
     from panto_sim.hil.orchestrate import allocate_domain
     from panto_sim.recording.reader import open_run
     (domain_a, lock_a), (domain_b, lock_b) = allocate_domain(), allocate_domain()
+    lock_a.close()          # two different free domains; each run takes its own lock
+    lock_b.close()
     runs = {}
     for name, controller, domain in (('a', 'none', domain_a), ('b', 'feedforward', domain_b)):
         runs[name] = subprocess.Popen(
@@ -346,8 +348,6 @@ def test_two_runs_on_different_domains_do_not_interfere(tmp_path):
     for name, proc in runs.items():
         out, _ = proc.communicate(timeout=300)
         assert proc.returncode == 0, out
-    lock_a.close()
-    lock_b.close()
     params = load_parameters()
     ff = read_feedforward(os.path.join(
         os.path.dirname(__import__('panto_control').__file__), '..', 'config',

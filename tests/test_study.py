@@ -26,7 +26,7 @@ def test_study_runs_the_paper_study_end_to_end(tmp_path):
                  'comparison.rrd', 'report.txt', 'study_force.png', 'study_histogram.png'):
         assert (out / name).stat().st_size > 0, name
     params = load_parameters()
-    from panto_sim.formats.feedforward import reference_feedforward_file
+    from panto_control.controllers.registry import reference_feedforward_file
     u = read_feedforward(reference_feedforward_file()).u[:params.steps]
     expected = {'uncontrolled': simulate(params).contact_force,
                 'controlled': simulate(params, u=u).contact_force}

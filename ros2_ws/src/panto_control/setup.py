@@ -37,6 +37,10 @@ setup(
         ],
         'panto.commands': [f'{name} = panto_control.cli.{name}' for name in (
             'study', 'optimize', 'compare')],
+        # the controllers `panto run --controller` and hil.launch.py can start
+        'panto.controllers': [
+            'feedforward = panto_control.controllers.registry:FEEDFORWARD',
+            'pid = panto_control.controllers.registry:PID'],
         'panto.node_settings': [
             'feedforward = panto_control.nodes.feedforward:SETTING_NAMES',
             'contact_force_pid = panto_control.nodes.contact_force_pid:PID_PARAMETERS'],

@@ -1,12 +1,12 @@
-"""Hardware-in-the-loop run on a standard ROS 2 Jazzy install (the same nodes as `panto run`).
+"""Hardware-in-the-loop run on a standard ROS 2 Jazzy install (the node graph of `panto run`).
 
     ros2 launch panto_sim hil.launch.py mode:=lockstep controller:=feedforward duration:=10.0 \
         record:=/tmp/runs
 
-Arguments: mode (lockstep|realtime), controller (none|feedforward|pid|external),
-duration [s] and dt [s] (empty: the parameter file's), params_file, feedforward_file,
-record (directory; empty: no recording), rtf (realtime factor), timeout_policy
-(hold|zero|stop). The launch ends when the simulator finishes its run.
+The nodes and their parameters come from ``panto_sim.hil.graph.node_graph`` (the same
+description ``scripts/panto run`` starts), so both start the same run.  Arguments: see
+``ros2 launch panto_sim hil.launch.py --show-args``.  The launch ends when the simulator
+finishes its run, and returns non-zero when any node of the run exits non-zero.
 """
 
 import os
@@ -20,57 +20,64 @@ from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 from launch_ros.substitutions import FindPackageShare
 
+from panto_sim.hil.graph import RunConfig, controller_names, grid_parameters, node_graph
+
+#: Launch argument -> (RunConfig field, type, default text, description).
 ARGUMENTS = {
-    'mode': ('lockstep', 'lockstep or realtime'),
-    'controller': ('none', 'none, feedforward, pid or external'),
-    'duration': ('', 'simulated time [s]; empty: the parameter file'),
-    'dt': ('', 'integration step [s]; empty: the parameter file'),
-    'params_file': ('', 'model parameter file; empty: panto_sim/config/pantograph.yaml'),
-    'feedforward_file': ('', 'feedforward CSV; empty: the shipped reference'),
-    'record': ('', 'directory for the MCAP recording; empty: no recording'),
-    'rtf': ('1.0', 'realtime mode: real-time factor'),
-    'timeout_policy': ('hold', 'lockstep input timeout: hold, zero or stop'),
-    'command_timeout': ('1.0', 'lockstep: wait for a command this long [s]'),
-    'u_max': ('1000.0', 'actuator force limit [N]'),
-    'realtime_priority': ('0', 'realtime: SCHED_FIFO priority of the simulator (0: off)'),
+    'mode': ('mode', str, 'lockstep', 'lockstep or realtime'),
+    'controller': ('controller', str, 'none', ', '.join(controller_names())),
+    'duration': ('duration', float, '', 'simulated time [s]; empty: the parameter file'),
+    'dt': ('dt', float, '', 'integration step [s]; empty: the parameter file'),
+    'params_file': ('params_file', str, '', 'model parameter file; empty: '
+                    'panto_sim/config/pantograph.yaml'),
+    'feedforward_file': ('feedforward_file', str, '', 'feedforward t,u file; empty: the '
+                         'shipped reference'),
+    'record': ('record_dir', str, '', 'directory for the MCAP recording; empty: none'),
+    'name': ('record_name', str, '', 'recording name without .mcap; empty: by date'),
+    'rtf': ('real_time_factor', float, '1.0', 'realtime mode: real-time factor'),
+    'timeout_policy': ('timeout_policy', str, 'hold', 'lockstep input timeout: hold, zero '
+                       'or stop'),
+    'command_timeout': ('command_timeout', float, '1.0', 'lockstep: wait for a command this '
+                        'long [s]'),
+    'u_max': ('u_max', float, '', 'actuator force limit [N]; empty: the simulator default'),
+    'realtime_priority': ('realtime_priority', int, '0', 'realtime: SCHED_FIFO priority of '
+                          'the simulator (0: off)'),
 }
 
 
+class NodeFailed(RuntimeError):
+    """A node of the run exited non-zero: ``ros2 launch`` returns 1."""
+
+
+def _config(context) -> RunConfig:
+    values = {}
+    for arg, (name, kind, _, _) in ARGUMENTS.items():
+        text = LaunchConfiguration(arg).perform(context)
+        if text != '':
+            values[name] = kind(text)
+    return RunConfig(**values)
+
+
+def _on_exit(name):
+    def check(event, context):
+        code = event.returncode
+        if code != 0 and not (context.is_shutdown and code in (-2, -15, 130, 143)):
+            raise NodeFailed(f'node {name} exited with code {code}')
+    return check
+
+
 def _nodes(context):
-    arg = {name: LaunchConfiguration(name).perform(context) for name in ARGUMENTS}
+    cfg = _config(context)
     share = FindPackageShare('panto_sim').perform(context)
-    params_file = arg['params_file'] or os.path.join(share, 'config', 'pantograph.yaml')
-    grid = {key: float(arg[key]) for key in ('dt', 'duration') if arg[key]}
-    controller = arg['controller']
-    lookahead = 50 if arg['mode'] == 'realtime' else 10
-    peers = [params_file, grid, {'use_sim_time': True}]
+    params_file = cfg.params_file or os.path.join(share, 'config', 'pantograph.yaml')
     actions = []
-    if arg['record']:
-        actions.append(Node(package='panto_sim', executable='recorder', name='recorder',
-                            parameters=[{'output': arg['record'].rstrip('/') + '/',
-                                         'controller': controller}]))
-    actions.append(Node(package='panto_sim', executable='catenary', name='catenary',
-                        parameters=peers + [{'lookahead': lookahead}]))
-    if controller == 'feedforward':
-        ff = {'feedforward_file': arg['feedforward_file']} if arg['feedforward_file'] else {}
-        actions.append(Node(package='panto_control', executable='feedforward',
-                            name='feedforward',
-                            parameters=peers + [{'lookahead': lookahead}, ff]))
-    elif controller == 'pid':
-        actions.append(Node(package='panto_control', executable='contact_force_pid',
-                            name='contact_force_pid', parameters=peers))
-    simulator = Node(package='panto_sim', executable='simulator', name='simulator',
-                     output='screen',
-                     parameters=[params_file, grid, {
-                         'mode': arg['mode'], 'real_time_factor': float(arg['rtf']),
-                         'timeout_policy': arg['timeout_policy'],
-                         'command_timeout': float(arg['command_timeout']),
-                         'u_max': float(arg['u_max']),
-                         'realtime_priority': int(arg['realtime_priority']),
-                         'expect_command': controller != 'none',
-                         'startup_timeout': 300.0 if controller == 'external' else 30.0,
-                         'wait_for_subscribers': 1 if arg['record'] else 0}])
-    actions.append(simulator)
+    for spec in node_graph(cfg):
+        parameters = [params_file, grid_parameters(cfg)] if spec.model_parameters else []
+        node = Node(package=spec.package, executable=spec.executable, name=spec.name,
+                    output='screen', parameters=parameters + [spec.parameters])
+        actions += [node, RegisterEventHandler(OnProcessExit(target_action=node,
+                                                             on_exit=_on_exit(spec.name)))]
+    simulator = actions[-2]
     actions.append(RegisterEventHandler(OnProcessExit(
         target_action=simulator, on_exit=[EmitEvent(event=Shutdown(reason='run finished'))])))
     return actions
@@ -78,5 +85,5 @@ def _nodes(context):
 
 def generate_launch_description():
     return LaunchDescription(
-        [DeclareLaunchArgument(name, default_value=default, description=text)
-         for name, (default, text) in ARGUMENTS.items()] + [OpaqueFunction(function=_nodes)])
+        [DeclareLaunchArgument(arg, default_value=default, description=text)
+         for arg, (_, _, default, text) in ARGUMENTS.items()] + [OpaqueFunction(function=_nodes)])

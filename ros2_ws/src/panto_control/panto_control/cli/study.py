@@ -67,7 +67,9 @@ def _optimize(args, out_dir):
 def run(args):
     from panto_sim.formats.feedforward import read_feedforward
     from panto_sim.recording.reader import open_run
-    from panto_sim.hil.orchestrate import OrchestrationError, RunConfig, feedforward_path
+    from panto_control.controllers.registry import feedforward_path
+    from panto_sim.hil.graph import RunConfig
+    from panto_sim.hil.orchestrate import OrchestrationError
     from panto_sim.hil.orchestrate import run as run_nodes
     from panto_sim.model.params import load_parameters
     from panto_sim.report.rrd import render

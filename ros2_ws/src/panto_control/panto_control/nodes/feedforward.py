@@ -15,7 +15,8 @@ from panto_msgs.msg import ActuatorCommand
 from rosgraph_msgs.msg import Clock
 from rclpy.node import Node
 
-from panto_sim.formats.feedforward import read_feedforward, reference_feedforward_file
+from panto_control.controllers.registry import reference_feedforward_file
+from panto_sim.formats.feedforward import read_feedforward
 from panto_sim.hil.core import TickFollower, stamp_of_step
 from panto_sim.ros.node_main import run_node
 from panto_sim.model.params import PantographParameters

@@ -52,7 +52,8 @@ def main(argv=None) -> int:
     try:
         return int(func(args) or 0)
     except CliError as exc:
-        print(f'panto {args.command}: error: {one_line(exc)}', file=sys.stderr)
+        kind = '' if exc.code == 130 else 'error: '      # 130: interrupted by the user
+        print(f'panto {args.command}: {kind}{one_line(exc)}', file=sys.stderr)
         return exc.code
     except KeyboardInterrupt:
         print(f'panto {args.command}: interrupted', file=sys.stderr)

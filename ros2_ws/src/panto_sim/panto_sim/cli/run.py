@@ -1,4 +1,4 @@
-"""``panto run``: the hardware-in-the-loop node set as separate processes."""
+"""``panto run``: the hardware-in-the-loop node set as separate processes (see docs/hil.md)."""
 
 from __future__ import annotations
 
@@ -10,34 +10,42 @@ HELP = 'run simulator, catenary and a controller as ROS 2 nodes (lockstep or rea
 
 
 def register(subparsers):
+    from panto_sim.hil.core import TIMEOUT_POLICIES
+    from panto_sim.hil.graph import DEFAULT_STARTUP_TIMEOUT, MODES, STARTUP_TIMEOUT, \
+        controller_names
+
     parser = subparsers.add_parser(NAME, help=HELP, description=HELP)
-    parser.add_argument('--mode', choices=('lockstep', 'realtime'), default='lockstep',
+    parser.add_argument('--mode', choices=MODES, default='lockstep',
                         help='lockstep: the plant waits for every input (deterministic); '
                              'realtime: paced to the wall clock (default: %(default)s)')
-    parser.add_argument('--controller', choices=('none', 'feedforward', 'pid', 'external'),
-                        default='none', help='external: start all but the controller '
-                                             '(default: %(default)s)')
+    parser.add_argument('--controller', choices=controller_names(), default='none',
+                        help='external: start all but the controller (default: %(default)s)')
     add_grid(parser)
     add_params(parser)
     add_feedforward(parser)
     parser.add_argument('--record', metavar='DIR', default=None,
                         help='record the run to DIR/<name>.mcap')
-    parser.add_argument('--name', default=None,
-                        help='recording name without .mcap (default: run_<mode>_<controller>_<date>_<time>)')
+    parser.add_argument('--name', default=None, help='recording name without .mcap '
+                        '(default: run_<mode>_<controller>_<date>_<time>)')
     parser.add_argument('--rtf', type=float, default=1.0,
-                        help='realtime mode: real-time factor (default 1.0)')
+                        help='realtime mode: real-time factor (default: %(default)s)')
     parser.add_argument('--rt-priority', type=int, default=0, metavar='N',
                         help='realtime mode: SCHED_FIFO priority 1-99 of the simulator '
                              '(needs root/CAP_SYS_NICE; default 0 = normal scheduling)')
-    parser.add_argument('--timeout-policy', choices=('hold', 'zero', 'stop'), default='hold',
-                        help='lockstep: what a missing input does (default hold)')
+    parser.add_argument('--timeout-policy', choices=TIMEOUT_POLICIES, default='hold',
+                        help='lockstep: what a missing input does (default: %(default)s)')
     parser.add_argument('--command-timeout', type=float, default=1.0, metavar='S',
                         help='lockstep: wait for a command this long [s]; realtime: a held '
-                             'command older than this counts as missed (default 1)')
+                             'command older than this counts as missed (default: '
+                             '%(default)s)')
     parser.add_argument('--startup-timeout', type=float, default=None, metavar='S',
-                        help='wait for peers at start [s] (default 30; external 300)')
+                        help=f'wait for peers at start [s] (default '
+                             f'{DEFAULT_STARTUP_TIMEOUT:g}; external '
+                             f'{STARTUP_TIMEOUT["external"]:g})')
     parser.add_argument('--domain-id', type=int, default=None,
-                        help='ROS_DOMAIN_ID (default: $ROS_DOMAIN_ID, else random 100-200)')
+                        help='ROS_DOMAIN_ID of the run (default: $ROS_DOMAIN_ID if set, else '
+                             'a free one in 1-101); a domain another panto run holds is '
+                             'refused')
     parser.add_argument('--network', action='store_true',
                         help='discover peers on the network, not only on localhost')
     parser.set_defaults(func=run)
@@ -45,44 +53,73 @@ def register(subparsers):
 
 
 def config_from_args(args):
-    from panto_sim.hil.orchestrate import RunConfig
-    startup = args.startup_timeout
-    if startup is None:
-        startup = 300.0 if args.controller == 'external' else 30.0
+    from panto_sim.hil.graph import RunConfig
+
     return RunConfig(mode=args.mode, controller=args.controller, params_file=args.params,
                      dt=args.dt, duration=args.duration, feedforward_file=args.feedforward,
                      record_dir=args.record, record_name=args.name,
                      real_time_factor=args.rtf, realtime_priority=args.rt_priority,
                      timeout_policy=args.timeout_policy,
-                     command_timeout=args.command_timeout, startup_timeout=startup,
+                     command_timeout=args.command_timeout,
+                     startup_timeout=args.startup_timeout,
                      domain_id=args.domain_id, network=args.network)
 
 
 def validate(cfg):
-    """Check the inputs before any process starts (one clear error)."""
-    from panto_sim.formats.feedforward import read_feedforward
+    """Check the inputs before any process starts (one clear error); the parameters."""
+    from panto_sim.cli.common import check_directory
+    from panto_sim.hil.graph import controller_spec
     from panto_sim.model.params import load_parameters
-    params = load_parameters(cfg.params_file, dt=cfg.dt, duration=cfg.duration)
-    if cfg.controller == 'feedforward':
-        from panto_sim.hil.orchestrate import feedforward_path
-        read_feedforward(feedforward_path(cfg)).check_fits(params.dt, params.duration)
+
+    try:
+        params = load_parameters(cfg.params_file, dt=cfg.dt, duration=cfg.duration)
+        spec = controller_spec(cfg.controller)
+        if spec is not None:
+            spec.check(cfg, params)
+    except ValueError as exc:
+        raise CliError(str(exc)) from None
+    if cfg.record_dir:
+        check_directory(cfg.record_dir, 'recording directory')
     return params
+
+
+def report(result, echo=print) -> None:
+    """The end-of-run lines: the simulator's input report, warnings for anything missed."""
+    echo(f'panto run: {result.input_report or "no input report (see the simulator log)"}')
+    missed = [f'{n} {what}' for what, n in _counts(result.input_report).items()
+              if n and what in ('missed', 'rejected', 'stale', 'support missed')]
+    if missed or result.lost_nodes:
+        lost = f'; node(s) lost during the run: {", ".join(result.lost_nodes)}' \
+            if result.lost_nodes else ''
+        echo(f'panto run: warning: inputs were not all used ({", ".join(missed) or "none"})'
+             f'{lost}; see {result.log_dir}/simulator.log')
+
+
+def _counts(line: str) -> dict:
+    """{'missed': 3, 'support missed': 0, ...} of an input report line."""
+    words, counts = line.replace(';', '').split(), {}
+    for i in range(1, len(words)):
+        if words[i].isdigit():
+            key = words[i - 1]
+            if key == 'missed' and i >= 2 and words[i - 2] == 'support':
+                key = 'support missed'
+            counts[key] = int(words[i])
+    return counts
 
 
 def run(args):
     from panto_sim.hil.orchestrate import OrchestrationError
     from panto_sim.hil.orchestrate import run as run_nodes
+
     cfg = config_from_args(args)
-    try:
-        params = validate(cfg)
-    except ValueError as exc:
-        raise CliError(str(exc)) from None
+    params = validate(cfg)
     print(f'panto run: {cfg.mode}, controller {cfg.controller}, {params.steps} steps of '
           f'{params.dt:g} s')
     try:
         result = run_nodes(cfg)
     except OrchestrationError as exc:
-        raise CliError(str(exc), code=1) from None
+        raise CliError(str(exc), code=exc.code) from None
+    report(result)
     print(f'panto run: done in {result.wall_time:.2f} s wall (ROS_DOMAIN_ID '
           f'{result.domain_id}); logs in {result.log_dir}'
           + (f'; recording {result.recording}' if result.recording else ''))

@@ -1,0 +1,38 @@
+"""The controllers ``panto run --controller NAME`` and ``hil.launch.py`` can start.
+
+Each is a :class:`panto_sim.hil.graph.ControllerSpec`, registered in the entry-point group
+``panto.controllers`` of this package's setup.py (the node graph of panto_sim finds them
+there).
+"""
+
+from __future__ import annotations
+
+import os
+
+from panto_sim.hil.graph import ControllerSpec
+from panto_sim.model.params import package_share
+
+
+def reference_feedforward_file() -> str:
+    """The shipped reference feedforward: ``config/feedforward_reference.csv`` of this package."""
+    return os.path.join(package_share('panto_control'), 'config', 'feedforward_reference.csv')
+
+
+def feedforward_path(cfg) -> str:
+    """The feedforward file of a run: the given one or the shipped reference."""
+    return os.path.abspath(cfg.feedforward_file) if cfg.feedforward_file \
+        else reference_feedforward_file()
+
+
+def _check_feedforward(cfg, params) -> None:
+    from panto_sim.formats.feedforward import read_feedforward
+
+    read_feedforward(feedforward_path(cfg)).check_fits(params.dt, params.duration)
+
+
+FEEDFORWARD = ControllerSpec(
+    name='feedforward', package='panto_control', executable='feedforward', clock_driven=True,
+    parameters=lambda cfg: {'feedforward_file': feedforward_path(cfg)},
+    attachment=feedforward_path, check=_check_feedforward)
+
+PID = ControllerSpec(name='pid', package='panto_control', executable='contact_force_pid')

@@ -1,0 +1,159 @@
+"""The node graph of a HIL run: which nodes, with which parameters, in which start order.
+
+One description used by ``panto run`` (:mod:`panto_sim.hil.orchestrate`, processes) and by
+``launch/hil.launch.py`` (launch_ros ``Node`` actions).  ROS-free.
+
+Controllers come from the entry-point group :data:`CONTROLLER_GROUP`: a package registers a
+:class:`ControllerSpec` per controller (panto_control registers ``feedforward`` and ``pid``),
+so panto_sim names none of them.  Built in: ``none`` (no controller) and ``external`` (the
+user's controller, started by the user).
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from dataclasses import dataclass, field
+from typing import Callable
+
+CONTROLLER_GROUP = 'panto.controllers'
+BUILTIN_CONTROLLERS = ('none', 'external')
+MODES = ('lockstep', 'realtime')
+#: Steps the clock-driven peers (catenary, feedforward) publish ahead of the clock.
+LOOKAHEAD = {'lockstep': 10, 'realtime': 50}
+#: Peers' wait for the run at start [s]: an external controller is started by hand.
+STARTUP_TIMEOUT = {'external': 300.0}
+DEFAULT_STARTUP_TIMEOUT = 30.0
+
+
+@dataclass
+class RunConfig:
+    """What to run; every field maps to a ``panto run`` option (and a launch argument)."""
+
+    mode: str = 'lockstep'
+    controller: str = 'none'
+    params_file: str | None = None
+    dt: float | None = None
+    duration: float | None = None
+    feedforward_file: str | None = None
+    record_dir: str | None = None
+    record_name: str | None = None
+    real_time_factor: float = 1.0
+    realtime_priority: int = 0
+    timeout_policy: str = 'hold'
+    command_timeout: float = 1.0
+    startup_timeout: float | None = None
+    u_max: float | None = None
+    domain_id: int | None = None
+    network: bool = False
+    log_dir: str | None = None
+    controller_parameters: dict = field(default_factory=dict)
+    simulator_parameters: dict = field(default_factory=dict)
+
+    def startup(self) -> float:
+        if self.startup_timeout is not None:
+            return self.startup_timeout
+        return STARTUP_TIMEOUT.get(self.controller, DEFAULT_STARTUP_TIMEOUT)
+
+
+@dataclass(frozen=True)
+class ControllerSpec:
+    """A controller node that ``panto run --controller NAME`` and the launch file start.
+
+    ``parameters(cfg)``: its ROS parameters for the run; ``attachment(cfg)``: a file the
+    recording carries (e.g. the feedforward file), or None; ``check(cfg, params)``: raises
+    ValueError (one line) if the run cannot work with it, before any process starts.
+    ``clock_driven``: it follows ``/clock`` (gets ``use_sim_time`` and ``lookahead``).
+    """
+
+    name: str
+    package: str
+    executable: str
+    clock_driven: bool = False
+    parameters: Callable = lambda cfg: {}
+    attachment: Callable = lambda cfg: None
+    check: Callable = lambda cfg, params: None
+
+
+@dataclass
+class NodeSpec:
+    """One node of the run: ``ros2 run <package> <executable>`` with these parameters."""
+
+    name: str
+    package: str
+    executable: str
+    parameters: dict
+    model_parameters: bool = True        # gets the model parameter file and dt/duration
+
+
+def controllers() -> dict:
+    """{name: ControllerSpec} of the installed packages (entry-point group)."""
+    from importlib.metadata import entry_points
+
+    specs = {}
+    for entry in entry_points(group=CONTROLLER_GROUP):
+        spec = entry.load()
+        specs[spec.name] = spec
+    return specs
+
+
+def controller_names() -> tuple:
+    return BUILTIN_CONTROLLERS[:1] + tuple(sorted(controllers())) + BUILTIN_CONTROLLERS[1:]
+
+
+def controller_spec(name: str) -> ControllerSpec | None:
+    """The spec of a registered controller; None for the built-in ones; ValueError if unknown."""
+    if name in BUILTIN_CONTROLLERS:
+        return None
+    specs = controllers()
+    if name not in specs:
+        raise ValueError(f'controller {name!r} is not installed: one of '
+                         f'{", ".join(controller_names())}')
+    return specs[name]
+
+
+def recording_path(cfg: RunConfig) -> str | None:
+    """Absolute path of the run's MCAP file, or None without recording."""
+    if not cfg.record_dir:
+        return None
+    name = cfg.record_name or time.strftime(f'run_{cfg.mode}_{cfg.controller}_%Y%m%d_%H%M%S')
+    return os.path.abspath(os.path.join(cfg.record_dir, name + '.mcap'))
+
+
+def node_graph(cfg: RunConfig) -> list:
+    """The nodes of a run in start order: recorder, catenary, controller, simulator."""
+    if cfg.mode not in MODES:
+        raise ValueError(f'mode must be one of {", ".join(MODES)}')
+    spec = controller_spec(cfg.controller)
+    peers = {'use_sim_time': True, 'lookahead': LOOKAHEAD[cfg.mode]}
+    nodes = []
+    recording = recording_path(cfg)
+    if recording:
+        attachment = spec.attachment(cfg) if spec is not None else None
+        nodes.append(NodeSpec('recorder', 'panto_sim', 'recorder', {
+            'output': recording, 'controller': cfg.controller,
+            'feedforward_file': attachment or ''}, model_parameters=False))
+    nodes.append(NodeSpec('catenary', 'panto_sim', 'catenary', dict(peers)))
+    if spec is not None:
+        parameters = dict(peers) if spec.clock_driven else {'use_sim_time': True}
+        parameters.update(spec.parameters(cfg))
+        parameters.update(cfg.controller_parameters)
+        nodes.append(NodeSpec(spec.name, spec.package, spec.executable, parameters))
+    simulator = {
+        'mode': cfg.mode, 'real_time_factor': float(cfg.real_time_factor),
+        'realtime_priority': int(cfg.realtime_priority), 'timeout_policy': cfg.timeout_policy,
+        'command_timeout': float(cfg.command_timeout), 'startup_timeout': cfg.startup(),
+        'expect_command': cfg.controller != 'none',
+        'command_publishers': 0 if cfg.controller == 'none' else 1,
+        'wait_for_subscribers': 1 if recording else 0}
+    if cfg.u_max is not None:
+        simulator['u_max'] = float(cfg.u_max)
+    simulator.update(cfg.simulator_parameters)
+    nodes.append(NodeSpec('simulator', 'panto_sim', 'simulator', simulator))
+    return nodes
+
+
+def grid_parameters(cfg: RunConfig) -> dict:
+    """dt and duration given for the run (the parameter file's otherwise)."""
+    return {key: float(value) for key, value in (('dt', cfg.dt), ('duration', cfg.duration))
+            if value is not None}
