@@ -56,12 +56,65 @@ def test_bad_parameter_file_is_refused_by_cli_and_node(case, tmp_path, spawn):
     lines = error_lines(output)
     assert len(lines) == 1 and name in lines[0], output
     assert not (tmp_path / 'run.csv').exists()
+    if case == 'missing':       # a ROS node takes the reference value (issue 11, item 3)
+        return
     node = spawn(node_cmd('panto_sim', 'simulator', params_file=str(path)))
     out, err = node.communicate(timeout=120)
     assert node.returncode != 0
     assert 'Traceback' not in out + err, out + err
     lines = error_lines(out + err)
     assert lines and name in lines[-1], out + err
+
+
+#: node -> (a good single override, a value left at its default, a bad override, the
+#: parameter the bad one names)
+SINGLE_OVERRIDES = {
+    ('panto_sim', 'simulator'): (('k3', 12000.0), ('k1', 50000.0), 'm5:=-1.0', 'm5'),
+    ('panto_sim', 'catenary'): (('S1', 0.02), ('S2', 0.001), 'f1:=-1.0', 'f1'),
+    ('panto_control', 'feedforward'): (('duration', 5.0), ('dt', 0.02), 'dt:=-1.0', 'dt'),
+    ('panto_control', 'contact_force_pid'): (('dt', 0.01), ('setpoint', -30.0), 'dt:=-1.0',
+                                             'dt'),
+}
+
+
+@pytest.mark.parametrize('node', sorted(SINGLE_OVERRIDES))
+def test_nodes_default_to_the_reference_set_and_take_single_overrides(node, spawn):
+    """`ros2 run <pkg> <node> --ros-args -p k3:=12000.0` without a file: the reference set
+    with that one value (issue 11, item 3); a bad value is refused by its own rule."""
+    from panto_sim.hil.orchestrate import executable
+
+    (name, value), (default_name, default), bad, bad_name = SINGLE_OVERRIDES[node]
+    cmd = [executable(*node), '--ros-args', '-p', f'{name}:={value!r}']
+    if node[1] == 'simulator':
+        cmd += ['-p', 'startup_timeout:=60.0']
+    proc = spawn(cmd)
+    get = spawn([sys.executable, '-c', GET_PARAMETER, f'/{node[1]}', name, default_name])
+    out, err = get.communicate(timeout=90)
+    os.killpg(proc.pid, signal.SIGINT)
+    proc.communicate(timeout=30)
+    assert get.returncode == 0, out + err
+    got, untouched = (float(x) for x in out.split()[-2:])
+    assert got == value and untouched == default
+    refused = spawn([executable(*node), '--ros-args', '-p', bad])
+    out, err = refused.communicate(timeout=60)
+    assert refused.returncode != 0 and 'Traceback' not in out + err, out + err
+    assert bad_name in error_lines(out + err)[-1], out + err
+
+
+GET_PARAMETER = '''
+import sys, time, rclpy
+from rcl_interfaces.srv import GetParameters
+rclpy.init()
+node = rclpy.create_node('param_reader')
+client = node.create_client(GetParameters, sys.argv[1] + '/get_parameters')
+deadline = time.time() + 30
+while not client.wait_for_service(timeout_sec=0.2):
+    if time.time() > deadline:
+        sys.exit('no parameter service')
+future = client.call_async(GetParameters.Request(names=sys.argv[2:]))
+rclpy.spin_until_future_complete(node, future, timeout_sec=10)
+print(*(v.double_value for v in future.result().values))
+'''
 
 
 def test_runtime_parameter_changes_are_checked(spawn, tmp_path):
