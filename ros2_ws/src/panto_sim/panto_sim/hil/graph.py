@@ -130,9 +130,11 @@ def node_graph(cfg: RunConfig) -> list:
     recording = recording_path(cfg)
     if recording:
         attachment = spec.attachment(cfg) if spec is not None else None
-        nodes.append(NodeSpec('recorder', 'panto_sim', 'recorder', {
-            'output': recording, 'controller': cfg.controller,
-            'feedforward_file': attachment or ''}, model_parameters=False))
+        recorder = {'output': recording, 'controller': cfg.controller}
+        if attachment:
+            recorder['feedforward_file'] = attachment
+        nodes.append(NodeSpec('recorder', 'panto_sim', 'recorder', recorder,
+                              model_parameters=False))
     nodes.append(NodeSpec('catenary', 'panto_sim', 'catenary', dict(peers)))
     if spec is not None:
         parameters = dict(peers) if spec.clock_driven else {'use_sim_time': True}
