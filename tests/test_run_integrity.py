@@ -1,0 +1,200 @@
+"""Run integrity of `panto run` and the node graph: domains are locked whatever chose them,
+no node outlives its run, interruptions and cross-talk are reported, peers follow the
+simulator's grid, and `panto run` and the launch file start the same graph."""
+
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+from hil_helpers import TOPICS, Listener, finish, node_cmd, start_run
+
+from panto_msgs.msg import ActuatorCommand
+from panto_sim.hil.graph import RunConfig, node_graph
+from panto_sim.hil.orchestrate import HELD_DOMAIN_VARIABLE, allocate_domain, lock_domain
+from panto_sim.model.integrator import simulate
+from panto_sim.model.params import load_parameters
+
+PANTO = [sys.executable, '-m', 'panto_sim.cli.main']
+
+
+def run_env(**extra):
+    env = {k: v for k, v in os.environ.items()
+           if k not in ('ROS_DOMAIN_ID', HELD_DOMAIN_VARIABLE)}
+    env.update(extra)
+    return env
+
+
+def children_of(pid):
+    out = subprocess.run(['pgrep', '-P', str(pid)], capture_output=True, text=True).stdout
+    return [int(p) for p in out.split()]
+
+
+def alive(pid):
+    try:
+        with open(f'/proc/{pid}/stat') as stream:
+            return stream.read().split()[2] != 'Z'
+    except OSError:
+        return False
+
+
+def wait_for_first_step(log, timeout=90):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if log.exists() and 'first step' in log.read_text():
+            return True
+        time.sleep(0.1)
+    return False
+
+
+# ------------------------------------------------------------------------------ the graph
+@pytest.mark.unit
+def test_the_graph_gives_the_recorder_the_feedforward_file_and_orders_the_nodes():
+    cfg = RunConfig(controller='feedforward', record_dir='/tmp/x', record_name='r')
+    nodes = node_graph(cfg)
+    assert [n.name for n in nodes] == ['recorder', 'catenary', 'feedforward', 'simulator']
+    recorder, _, controller, simulator = nodes
+    assert recorder.parameters['feedforward_file'] == controller.parameters['feedforward_file']
+    assert os.path.isfile(recorder.parameters['feedforward_file'])
+    assert simulator.parameters['expect_command'] and \
+        simulator.parameters['command_publishers'] == 1
+    none = node_graph(RunConfig())
+    assert [n.name for n in none] == ['catenary', 'simulator']
+    assert none[-1].parameters['command_publishers'] == 0
+
+
+@pytest.mark.unit
+def test_a_domain_held_by_another_run_is_refused_with_one_line(tmp_path):
+    domain, lock = allocate_domain()
+    try:
+        for env, args in ((run_env(), ['--domain-id', str(domain)]),
+                          (run_env(ROS_DOMAIN_ID=str(domain)), [])):
+            result = subprocess.run(PANTO + ['run', '--duration', '0.1'] + args, env=env,
+                                    capture_output=True, text=True, timeout=120)
+            assert result.returncode == 2, result.stdout + result.stderr
+            lines = result.stderr.strip().splitlines()
+            assert len(lines) == 1 and 'in use by another panto run' in lines[0]
+            assert f'domain {domain}' in lines[0]
+    finally:
+        lock.close()
+
+
+# ------------------------------------------------------------------------------ processes
+@pytest.mark.ros
+def test_sigkill_of_panto_run_takes_its_nodes_along_and_keeps_the_lock_until_then(tmp_path):
+    domain, lock = allocate_domain()
+    lock.close()
+    proc = subprocess.Popen(PANTO + ['run', '--dt', '0.001', '--duration', '60', '--record',
+                                     str(tmp_path), '--name', 'killed', '--domain-id',
+                                     str(domain)], env=run_env(),
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    assert wait_for_first_step(tmp_path / 'logs' / 'simulator.log'), proc.stdout
+    children = children_of(proc.pid)
+    assert len(children) == 3                       # recorder, catenary, simulator
+    proc.kill()
+    proc.wait()
+    held_while_alive = lock_domain(domain)          # the children still hold it
+    deadline = time.monotonic() + 30
+    while time.monotonic() < deadline and any(alive(p) for p in children):
+        time.sleep(0.1)
+    assert not any(alive(p) for p in children), 'a node outlived its run'
+    assert held_while_alive is None
+    free = lock_domain(domain)
+    assert free is not None                         # released with the last node
+    free.close()
+    from panto_sim.recording.reader import open_run
+    run = open_run(str(tmp_path / 'killed.mcap'))   # the recorder finalized its file
+    steps = [m.step for m in run.decoded('/contact_force')]
+    assert steps and steps == list(range(len(steps)))
+
+
+@pytest.mark.ros
+def test_ctrl_c_ends_panto_run_with_130_naming_the_step(tmp_path):
+    proc = subprocess.Popen(PANTO + ['run', '--dt', '0.001', '--duration', '60', '--record',
+                                     str(tmp_path), '--name', 'cut'], env=run_env(),
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    assert wait_for_first_step(tmp_path / 'logs' / 'simulator.log')
+    time.sleep(1.0)
+    proc.send_signal(signal.SIGINT)
+    out, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, out + err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and 'interrupted by SIGINT' in lines[0] and 'at step' in lines[0]
+    step = int(lines[0].split('at step ')[1].split()[0])
+    from panto_sim.recording.reader import open_run
+    run = open_run(str(tmp_path / 'cut.mcap'))
+    assert run.counts['/contact_force'] == step
+
+
+@pytest.mark.ros
+def test_a_command_from_outside_a_run_without_controller_stops_it(spawn, tmp_path):
+    """Cross-talk: another run's controller (here: a test publisher) on the same domain."""
+    params = load_parameters().replace(dt=0.001, duration=30.0)
+    intruder = Listener({}, publishers={'/pantograph/command': ActuatorCommand},
+                        name='intruder')
+    try:
+        simulator, _, logs = start_run(spawn, tmp_path, params.dt, params.duration,
+                                       command_publishers=0, wait_for_subscribers=0)
+        assert wait_for_first_step(tmp_path / 'simulator.log')
+        msg = ActuatorCommand(force=5.0)
+        deadline = time.monotonic() + 20
+        while simulator.poll() is None and time.monotonic() < deadline:
+            msg.header.stamp.sec = int(time.monotonic()) % 20 + 1      # a step ahead
+            intruder.publishers['/pantograph/command'].publish(msg)
+            time.sleep(0.05)
+        code = simulator.wait(timeout=30)
+    finally:
+        intruder.close()
+    logs['simulator'].seek(0)
+    text = logs['simulator'].read()
+    assert code == 1 and 'cross-talk' in text, text
+
+
+@pytest.mark.ros
+def test_the_catenary_follows_the_simulator_grid(spawn, tmp_path):
+    """The catenary is given the reference 10 s; the simulator runs 16 s: no support miss."""
+    params = load_parameters().replace(duration=16.0)
+    listener = Listener(TOPICS)
+    try:
+        logs = {}
+
+        def launch(name, cmd):
+            logs[name] = open(tmp_path / f'{name}.log', 'w+', encoding='utf-8')
+            return spawn(cmd, stdout=logs[name], stderr=logs[name])
+        launch('catenary', node_cmd('panto_sim', 'catenary', use_sim_time=True))
+        simulator = launch('simulator', node_cmd('panto_sim', 'simulator', duration=16.0,
+                                                 wait_for_subscribers=1))
+        text = finish(simulator, logs)
+        assert listener.wait_for(
+            lambda: len(listener.messages['/contact_force']) >= params.steps + 1, 10)
+    finally:
+        listener.close()
+    assert 'support missed 0 ' in text, text
+    forces = sorted(listener.messages['/contact_force'], key=lambda m: m.step)
+    assert np.array_equal([m.force for m in forces], simulate(params).contact_force)
+    logs['catenary'].seek(0)
+    assert 'following the simulator' in logs['catenary'].read()
+
+
+@pytest.mark.ros
+def test_launch_returns_non_zero_when_a_node_fails(ros_env):
+    """`ros2 launch panto_sim hil.launch.py controller:=feedforward duration:=20.0`: the
+    feedforward file covers 10 s, its node exits 2, the launch returns 1 (issue 11, item 1).
+    Driven through launch.LaunchService; needs the launch packages (not in the lock)."""
+    pytest.importorskip('launch_ros')
+    code = ('import sys\nfrom launch import LaunchService\n'
+            'from launch.actions import IncludeLaunchDescription\n'
+            'from launch.launch_description_sources import PythonLaunchDescriptionSource\n'
+            'from ament_index_python.packages import get_package_share_directory as share\n'
+            'ls = LaunchService()\n'
+            'ls.include_launch_description(IncludeLaunchDescription('
+            'PythonLaunchDescriptionSource(share("panto_sim") + "/launch/hil.launch.py"), '
+            'launch_arguments={"controller": "feedforward", "duration": "20.0"}.items()))\n'
+            'sys.exit(ls.run())\n')
+    result = subprocess.run([sys.executable, '-c', code], env=ros_env, capture_output=True,
+                            text=True, timeout=120)
+    assert result.returncode == 1, result.stdout + result.stderr
+    assert 'node feedforward exited with code 2' in result.stdout + result.stderr
