@@ -294,3 +294,23 @@ def test_realtime_holds_a_stale_command_and_counts_it(params):
 
 def test_parameters_defaults_are_the_reference_file():
     assert PantographParameters() == load_parameters()
+
+
+def test_simulate_saturates_a_feedforward_file_as_the_plant_loop_does(params, tmp_path):
+    """One saturation rule: `panto simulate --feedforward` of a file with commands beyond
+    u_max equals the plant loop fed the same commands (issue 15, item 5)."""
+    from types import SimpleNamespace
+
+    from panto_sim.cli.simulate import run_simulation
+    from panto_sim.formats.feedforward import Feedforward
+
+    u = np.where(np.arange(params.steps) % 5 == 0, -1e300, 30.0)
+    path = tmp_path / 'u.csv'
+    Feedforward(dt=params.dt, u=u).write(str(path))
+    args = SimpleNamespace(params=None, dt=params.dt, duration=params.duration,
+                           feedforward=str(path), u_max=None)
+    offline = run_simulation(args)
+    plant, io = make_plant(params, law=lambda k, force: u[k], expect_command=True)
+    assert plant.run() == 0
+    assert np.array_equal(np.array([f for _, f in io.forces]), offline.contact_force)
+    assert plant.gate.saturated == int(np.count_nonzero(u < -1000.0))

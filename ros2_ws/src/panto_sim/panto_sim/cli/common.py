@@ -46,30 +46,38 @@ def add_feedforward(parser, default: str = 'the shipped reference') -> None:
 
 
 def check_writable(path: str, what: str = 'output') -> str:
-    """Refuse an output path that cannot be written, before any computation (absolute path)."""
+    """Refuse an output file that cannot be written, before any computation.
+
+    Tried for real (permissions say little for root, /proc or a read-only mount): the
+    directory is created, the file opened for appending and, if it was new, removed.
+    Returns the absolute path.
+    """
     path = os.path.abspath(path)
     if os.path.isdir(path):
         raise CliError(f'{what} {path}: is a directory')
-    directory = os.path.dirname(path)
-    probe = directory
-    while not os.path.exists(probe):
-        probe = os.path.dirname(probe)
-    if not os.path.isdir(probe):
-        raise CliError(f'{what} {path}: {probe} is not a directory')
-    if not os.access(probe, os.W_OK | os.X_OK) or (os.path.exists(path)
-                                                   and not os.access(path, os.W_OK)):
-        raise CliError(f'{what} {path}: not writable')
+    existed = os.path.exists(path)
+    try:
+        os.makedirs(os.path.dirname(path), exist_ok=True)
+        with open(path, 'a', encoding='utf-8'):
+            pass
+        if not existed:
+            os.remove(path)
+    except OSError as exc:
+        raise CliError(f'{what} {path}: cannot be written ({exc.strerror or exc})') from None
     return path
 
 
 def check_directory(path: str, what: str = 'output directory') -> str:
-    """Refuse a directory that cannot be created or written (absolute path)."""
+    """Refuse a directory that cannot be created or written in (absolute path)."""
+    import tempfile
+
     path = os.path.abspath(path)
     if os.path.exists(path) and not os.path.isdir(path):
         raise CliError(f'{what} {path}: exists and is not a directory')
-    probe = path
-    while not os.path.exists(probe):
-        probe = os.path.dirname(probe)
-    if not os.path.isdir(probe) or not os.access(probe, os.W_OK | os.X_OK):
-        raise CliError(f'{what} {path}: not writable')
+    try:
+        os.makedirs(path, exist_ok=True)
+        with tempfile.TemporaryFile(dir=path):
+            pass
+    except OSError as exc:
+        raise CliError(f'{what} {path}: cannot be written ({exc.strerror or exc})') from None
     return path

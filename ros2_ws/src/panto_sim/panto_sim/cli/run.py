@@ -79,7 +79,7 @@ def validate(cfg):
     except ValueError as exc:
         raise CliError(str(exc)) from None
     if cfg.record_dir:
-        check_directory(cfg.record_dir, 'recording directory')
+        cfg.record_dir = check_directory(cfg.record_dir, 'recording directory')
     return params
 
 

@@ -14,6 +14,9 @@ def register(subparsers):
     add_params(parser)
     add_grid(parser)
     add_feedforward(parser, default='none: u = 0; held over each step')
+    parser.add_argument('--u-max', type=float, default=None, metavar='N',
+                        help='actuator force limit [N]: u is saturated to +-u_max as the '
+                             'simulator node does (default: its u_max setting)')
     parser.add_argument('--out', metavar='RUN.csv', required=True, help='output CSV')
     parser.set_defaults(func=run)
     return parser
@@ -24,6 +27,8 @@ def run_simulation(args):
     import numpy as np
 
     from panto_sim.formats.feedforward import FeedforwardFileError, read_feedforward
+    from panto_sim.hil.core import saturate
+    from panto_sim.hil.settings import SETTINGS_BY_NAME
     from panto_sim.model.integrator import SimulationError, simulate
     from panto_sim.model.params import ParameterError, load_parameters
 
@@ -39,7 +44,8 @@ def run_simulation(args):
             feedforward.check_fits(params.dt, params.duration)
         except FeedforwardFileError as exc:
             raise CliError(str(exc)) from None
-        u = feedforward.u[:steps].copy()
+        u = saturate(feedforward.u[:steps], args.u_max if args.u_max is not None
+                     else SETTINGS_BY_NAME['u_max'].default)
     try:
         return simulate(params, u=u)
     except SimulationError as exc:

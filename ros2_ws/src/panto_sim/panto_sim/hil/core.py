@@ -1,7 +1,7 @@
 """ROS-free logic of the hardware-in-the-loop simulator: input buffers keyed by step, the
 command gate (validation and saturation), timeout policies and run statistics.
 
-The simulator node (:mod:`panto_sim.simulator_node`) is thin glue around these classes.
+The plant loop (:mod:`panto_sim.hil.plant`) uses them; the simulator node is its glue.
 
 Step matching
 -------------
@@ -120,6 +120,13 @@ class StepBuffer:
         return best, value
 
 
+def saturate(u, u_max: float):
+    """The saturation rule of every path (node, simulate, resimulate): u clipped to +-u_max."""
+    import numpy as np
+
+    return np.clip(u, -u_max, u_max)
+
+
 @dataclass
 class CommandGate:
     """Validates actuator commands before they can reach the integrator.
@@ -144,7 +151,7 @@ class CommandGate:
                 self.rejected_limit += 1
                 return None, f'command {value:g} N beyond u_max = {self.u_max:g} N rejected'
             self.saturated += 1
-            return math.copysign(self.u_max, value), ''
+            return float(saturate(value, self.u_max)), ''
         return value, ''
 
 

@@ -1,0 +1,97 @@
+"""Bad input reaches the user as one line `panto <command>: error: ...` on stderr, before any
+work is done, with exit code 2 (1 for a run or computation that fails)."""
+
+import subprocess
+import sys
+
+import pytest
+
+from panto_sim.model.params import ParameterError, default_parameter_file, load_parameters
+
+pytestmark = pytest.mark.unit
+
+REFERENCE_YAML = open(default_parameter_file(), encoding='utf-8').read()
+
+
+def panto(*args, timeout=300):
+    return subprocess.run([sys.executable, '-m', 'panto_sim.cli.main', *map(str, args)],
+                          capture_output=True, text=True, timeout=timeout)
+
+
+def one_error_line(result, command):
+    assert 'Traceback' not in result.stdout + result.stderr, result.stderr
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1, result.stderr
+    assert lines[0].startswith(f'panto {command}: error: '), lines[0]
+    assert len(lines[0]) <= 1000
+    return lines[0]
+
+
+def test_a_binary_parameter_file_is_one_line(tmp_path):
+    path = tmp_path / 'binary.yaml'
+    path.write_bytes(b'\x89PNG\r\n\x1a\n\xff\xfe' * 50)
+    result = panto('simulate', '--params', path, '--out', tmp_path / 'run.csv')
+    assert result.returncode == 2
+    assert 'not UTF-8' in one_error_line(result, 'simulate')
+
+
+def test_duplicate_keys_are_refused_naming_the_key(tmp_path):
+    path = tmp_path / 'twice.yaml'
+    path.write_text(REFERENCE_YAML.replace('    m5: 7.5', '    m5: 7.5\n    m5: 750.0'))
+    with pytest.raises(ParameterError, match="duplicate key 'm5'"):
+        load_parameters(str(path))
+    result = panto('simulate', '--params', path, '--out', tmp_path / 'run.csv')
+    assert result.returncode == 2 and 'm5' in one_error_line(result, 'simulate')
+
+
+def test_exponents_without_sign_are_numbers_as_in_ros(tmp_path):
+    path = tmp_path / 'exp.yaml'
+    path.write_text(REFERENCE_YAML.replace('k3: 10000.0', 'k3: 1.0e4').replace(
+        'r1: 40000.0', 'r1: 4E4'))
+    params = load_parameters(str(path))
+    assert params.k3 == 1e4 and params.r1 == 4e4
+    assert params == load_parameters()
+
+
+def test_a_directory_as_parameter_file_says_so(tmp_path):
+    result = panto('simulate', '--params', tmp_path, '--out', tmp_path / 'run.csv')
+    assert result.returncode == 2 and 'is a directory' in one_error_line(result, 'simulate')
+
+
+def test_a_huge_parameter_file_is_refused_with_a_short_line(tmp_path):
+    path = tmp_path / 'huge.yaml'
+    path.write_text(REFERENCE_YAML + '    # ' + 'x' * (3 << 20) + '\n')
+    result = panto('simulate', '--params', path, '--out', tmp_path / 'run.csv')
+    assert result.returncode == 2 and 'at most' in one_error_line(result, 'simulate')
+
+
+@pytest.mark.parametrize('out', ['/proc/panto/run.csv', '/sys/run.csv'])
+def test_an_unwritable_output_is_refused_before_the_computation(out):
+    result = panto('simulate', '--out', out)
+    assert result.returncode == 2
+    assert 'cannot be written' in one_error_line(result, 'simulate')
+    assert 'wrote' not in result.stdout
+
+
+@pytest.mark.parametrize('target', ['file', '/proc/panto_runs'])
+def test_a_recording_directory_that_cannot_be_used_is_refused(tmp_path, target):
+    if target == 'file':
+        target = tmp_path / 'a_file'
+        target.write_text('x')
+    result = panto('run', '--duration', '0.1', '--record', target)
+    assert result.returncode == 2
+    assert 'recording directory' in one_error_line(result, 'run')
+
+
+def test_a_numerical_failure_exits_1_naming_step_and_time(tmp_path):
+    path = tmp_path / 'stiff.yaml'
+    path.write_text(REFERENCE_YAML.replace('k3: 10000.0', 'k3: 1000000000.0'))
+    result = panto('simulate', '--params', path, '--out', tmp_path / 'run.csv')
+    assert result.returncode == 1
+    line = one_error_line(result, 'simulate')
+    assert 'step' in line and 't = ' in line
+
+
+def test_an_unknown_controller_is_refused_by_argparse():
+    result = panto('run', '--controller', 'magic')
+    assert result.returncode == 2 and "invalid choice: 'magic'" in result.stderr
