@@ -10,11 +10,15 @@ import pytest
 
 from panto_control.ocp.design import optimize_feedforward
 from panto_control.ocp.line_search import bracket, brent, line_search
-from panto_control.ocp.problem import (ConfigError, LinearOCP, PantographOCP, QuadraticCost,
-                               default_reference_file, load_config)
-from panto_control.ocp.optimizer import OptimizerSettings, SpectralPreconditioner, minimize
+from panto_control.ocp.config import ConfigError, default_reference_file, load_config
+from panto_control.ocp.cost import QuadraticCost
+from panto_control.ocp.problem import PantographOCP
+from panto_control.ocp.optimizer import OptimizerSettings, minimize
+from panto_control.ocp.preconditioner import SpectralPreconditioner
 from panto_sim.formats.feedforward import read_feedforward
 from panto_sim.model.params import load_parameters
+
+from linear_ocp import LinearOCP
 
 #: Independent multiple-shooting IPOPT optimum (same RK4 at dt = 0.02 s, no projection, left
 #: rectangle rule on the running cost - the transcription it reproduces, see ocp.py).

@@ -14,15 +14,13 @@ import os
 import sys
 
 from panto_sim.cli.common import CliError, add_params
+from panto_sim.report.paper import PAPER_TABLE2, mean_change, std_reduction
 
 NAME = 'compare'
 ORDER = 96
 HELP = ('simulate uncontrolled vs feedforward-controlled motion; print the Table 2/3 analogues '
         'and write the Fig. 3-11 and 13 analogues')
 
-#: The paper's Table 2 (contact force [N]) and eq. (93) percentages.
-PAPER_TABLE2 = {'mean_u': -29.570, 'std_u': 15.602, 'mean_c': -29.876, 'std_c': 2.798,
-                'mu_F': 1.036, 'lambda_F': 82.064}
 #: Figure number, state index, file stem, axis label and title of the Figs. 3-10 analogues.
 STATE_FIGURES = (
     (3, 0, 'theta1', r'$\theta_1$ (rad)', 'Thrust rod angle'),
@@ -52,17 +50,13 @@ def register(subparsers):
 
 
 def _percent(before, after):
-    """(before - after) / before in percent (eq. 93, lambda_F)."""
-    return 100.0 * (before - after) / before if before != 0.0 else float('nan')
+    """lambda_F of eq. (93) in percent (:mod:`panto_sim.report.paper`)."""
+    return 100.0 * std_reduction(before, after)
 
 
 def _mean_percent(before, after):
-    """mu_F of eq. (93) with the paper's printed sign, (after - before) / before in percent.
-
-    Eq. (93) as printed gives -1.035 % with the paper's Table 2 means; the paper reports
-    +1.036 %, which this sign reproduces (see :attr:`panto_control.design.Design.mean_change`).
-    """
-    return 100.0 * (after - before) / before if before != 0.0 else float('nan')
+    """mu_F of eq. (93) in percent (:mod:`panto_sim.report.paper`, its sign convention)."""
+    return 100.0 * mean_change(before, after)
 
 
 def simulate_pair(feedforward, params):
@@ -78,17 +72,22 @@ def simulate_pair(feedforward, params):
 def table2(unc, con, fine=None):
     """Lines of the Table 2 analogue (our run next to the paper)."""
     fu, fc = unc.contact_force, con.contact_force
-    ours = {'mean_u': fu.mean(), 'std_u': fu.std(), 'mean_c': fc.mean(), 'std_c': fc.std()}
-    ours['mu_F'] = _mean_percent(ours['mean_u'], ours['mean_c'])
-    ours['lambda_F'] = _percent(ours['std_u'], ours['std_c'])
+    ours = {'uncontrolled_mean': fu.mean(), 'uncontrolled_std': fu.std(),
+            'controlled_mean': fc.mean(), 'controlled_std': fc.std()}
+    ours['mu_F'] = _mean_percent(ours['uncontrolled_mean'], ours['controlled_mean'])
+    ours['lambda_F'] = _percent(ours['uncontrolled_std'], ours['controlled_std'])
     p = PAPER_TABLE2
     lines = [
         'Table 2 analogue - contact force F (eq. 88) at the N+1 grid nodes, population std',
         f'{"":28s}{"this run":>14s}{"paper":>14s}',
-        f'{"uncontrolled mean [N]":28s}{ours["mean_u"]:14.3f}{p["mean_u"]:14.3f}',
-        f'{"uncontrolled std [N]":28s}{ours["std_u"]:14.3f}{p["std_u"]:14.3f}',
-        f'{"controlled mean [N]":28s}{ours["mean_c"]:14.3f}{p["mean_c"]:14.3f}',
-        f'{"controlled std [N]":28s}{ours["std_c"]:14.3f}{p["std_c"]:14.3f}',
+        f'{"uncontrolled mean [N]":28s}{ours["uncontrolled_mean"]:14.3f}'
+        f'{p["uncontrolled_mean"]:14.3f}',
+        f'{"uncontrolled std [N]":28s}{ours["uncontrolled_std"]:14.3f}'
+        f'{p["uncontrolled_std"]:14.3f}',
+        f'{"controlled mean [N]":28s}{ours["controlled_mean"]:14.3f}'
+        f'{p["controlled_mean"]:14.3f}',
+        f'{"controlled std [N]":28s}{ours["controlled_std"]:14.3f}'
+        f'{p["controlled_std"]:14.3f}',
         f'{"mu_F (eq. 93) [%]":28s}{ours["mu_F"]:14.3f}{p["mu_F"]:14.3f}',
         f'{"lambda_F (eq. 93) [%]":28s}{ours["lambda_F"]:14.3f}{p["lambda_F"]:14.3f}',
     ]
@@ -108,7 +107,7 @@ def table2(unc, con, fine=None):
 
 def table3(unc, con):
     """Lines of the Table 3 analogue: mean and std of every state variable."""
-    from panto_control.ocp.problem import STATE_NAMES, STATE_UNITS
+    from panto_control.ocp.cost import STATE_NAMES, STATE_UNITS
 
     lines = ['Table 3 analogue - state variables (the paper\'s Table 3 values are not in the '
              'spec text); mu % as eq. (93), n/a where |mean| < std',
@@ -184,7 +183,7 @@ def _load(args):
     from panto_sim.formats.feedforward import FeedforwardFileError, read_feedforward
     from panto_sim.model.params import ParameterError, load_parameters
 
-    from panto_control.ocp.problem import default_reference_file
+    from panto_control.ocp.config import default_reference_file
 
     path = args.feedforward or default_reference_file()
     try:

@@ -34,7 +34,7 @@ def register(subparsers):
 def _load(args):
     from panto_sim.model.params import ParameterError, default_parameter_file, load_parameters
 
-    from panto_control.ocp.problem import ConfigError, default_config_file, load_config
+    from panto_control.ocp.config import ConfigError, default_config_file, load_config
 
     try:
         config = load_config(args.config, dt=args.dt, horizon=args.duration,

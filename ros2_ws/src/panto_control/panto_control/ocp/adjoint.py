@@ -21,7 +21,7 @@ and G is the exact gradient dJ/du of the discrete cost (to round-off), which the
 against central finite differences. lambda_k / dt tends to the paper's costate v(t_k) and
 G_k / dt to G_c(t_k) as dt -> 0 (Jz_k = I + dt A_c + O(dt^2), Ju_k = dt B_c + O(dt^2)).
 
-The step Jacobians come from :func:`panto_sim.kernels.simulate_sensitivities` (analytic: the
+The step Jacobians come from :func:`panto_control.ocp.sensitivities.simulate_sensitivities` (analytic: the
 RK4 stages differentiated with the symbolic A_c = dn/dz, B_c = dn/du of eq. 78 and the
 differentiated projection); no finite differences are used.
 """
@@ -73,7 +73,7 @@ def adjoint_gradient(cost, Z, U, F, dF, Jz, Ju, dt, return_costate=False):
 
     Parameters
     ----------
-    cost : panto_control.ocp.QuadraticCost
+    cost : panto_control.ocp.cost.QuadraticCost
     Z : ndarray, shape (N+1, n)
         Forward trajectory.
     U : ndarray, shape (N,)

@@ -9,8 +9,10 @@ import os
 from dataclasses import dataclass
 
 import numpy as np
+from panto_sim.report.paper import mean_change, std_reduction
 
-from panto_control.ocp.problem import FeedforwardConfig, PantographOCP
+from panto_control.ocp.config import FeedforwardConfig
+from panto_control.ocp.problem import PantographOCP
 from panto_control.ocp.optimizer import OptimizationResult, minimize
 
 #: Suffix of the cost-history file written next to a feedforward file.
@@ -38,18 +40,13 @@ class Design:
 
     @property
     def std_reduction(self) -> float:
-        """lambda_F of eq. (93): (std_u - std_c) / std_u (u^0 = 0 is the uncontrolled run)."""
-        return (self.initial['F_std'] - self.final['F_std']) / self.initial['F_std']
+        """lambda_F of eq. (93) (:mod:`panto_sim.report.paper`); u^0 = 0 is the uncontrolled run."""
+        return std_reduction(self.initial['F_std'], self.final['F_std'])
 
     @property
     def mean_change(self) -> float:
-        """mu_F of eq. (93) with the paper's printed sign: (mean_c - mean_u) / mean_u.
-
-        Eq. (93) as printed, (mean_u - mean_c) / mean_u, gives -1.035 % with the paper's own
-        Table 2 means, which it reports as +1.036 %; this sign reproduces the reported value
-        (positive = the mean grew in magnitude, toward F~ = -30 N here).
-        """
-        return (self.final['F_mean'] - self.initial['F_mean']) / self.initial['F_mean']
+        """mu_F of eq. (93) (:mod:`panto_sim.report.paper`, whose sign convention it uses)."""
+        return mean_change(self.initial['F_mean'], self.final['F_mean'])
 
 
 def optimize_feedforward(params, config: FeedforwardConfig, progress=False,

@@ -5,7 +5,7 @@ Minimizes phi(alpha) = J(u + alpha e) along a descent direction e (phi'(0) = G^T
 * step 5, Taylor-series initial step (:func:`taylor_step`): the second-order Taylor model
   phi(alpha) ~ phi(0) + alpha phi'(0) + alpha^2 c / 2 with the exact directional derivative
   phi'(0) from the adjoint gradient and a curvature estimate c (from the previous iteration,
-  see :mod:`panto_control.optimizer`) gives alpha_0 = -phi'(0) / c. One evaluation at alpha_0
+  see :mod:`panto_control.ocp.optimizer`) gives alpha_0 = -phi'(0) / c. One evaluation at alpha_0
   then refits c from the observed value, so for a quadratic J the refitted minimizer is exact;
 * step 6, bracketing (:func:`bracket`): golden-section expansion with parabolic extrapolation
   (Numerical Recipes' ``mnbrak`` scheme) seeded with the Taylor points, or back-tracking by the

@@ -6,8 +6,8 @@ Generic core: :func:`minimize` works on any *problem* object with
 * ``cost_and_gradient(u) -> (float, ndarray)`` - forward sweep + exact adjoint gradient,
 
 where u is a flat float array (the control history). The pantograph problem is
-:class:`panto_control.ocp.PantographOCP`; :class:`panto_control.ocp.LinearOCP` is the
-linear-quadratic verification problem.
+:class:`panto_control.ocp.problem.PantographOCP` (the tests also use a linear-quadratic
+one). The result is a :class:`scipy.optimize.OptimizeResult` (:class:`OptimizationResult`).
 
 Algorithm (per iteration k)
 ---------------------------
@@ -20,11 +20,11 @@ Algorithm (per iteration k)
    ``restart_every`` iterations (default N, the problem size), and whenever e is not a
    descent direction. M is an optional SPD preconditioner (identity by default; the
    pantograph problem supplies a spectral one, see
-   :meth:`panto_control.ocp.PantographOCP.build_preconditioner`);
+   :meth:`panto_control.ocp.problem.PantographOCP.build_preconditioner`);
 5. Taylor-series initial step alpha_0 = -G^T e / c with the curvature c = kappa e^T M e,
    kappa = (G_k - G_{k-1})^T e_{k-1} / (alpha_{k-1} e_{k-1}^T M e_{k-1}) being the secant
    curvature of the previous step per unit of the metric (free: both gradients are known);
-6. golden-section bracketing; 7. Brent (see :mod:`panto_control.line_search`).
+6. golden-section bracketing; 7. Brent (see :mod:`panto_control.ocp.line_search`).
 
 Convergence: |G^k| <= gtol |G^0|, or a relative cost decrease (J_{k-1} - J_k) / |J_k| <= ftol
 on ``patience`` consecutive iterations; nothing else sets ``converged``. A line search that
@@ -37,11 +37,13 @@ from __future__ import annotations
 import math
 import sys
 import time
-from dataclasses import dataclass, field, fields, replace
+from dataclasses import dataclass, fields, replace
 
 import numpy as np
+from scipy.optimize import OptimizeResult
 
 from panto_control.ocp.line_search import line_search
+from panto_control.ocp.preconditioner import IdentityPreconditioner
 
 VARIANTS = ('PR+', 'FR', 'SD')
 
@@ -128,43 +130,30 @@ class OptimizerSettings:
         return {f.name: getattr(self, f.name) for f in fields(self)}
 
 
-@dataclass
-class OptimizationResult:
-    """Outcome of :func:`minimize`.
+class OptimizationResult(OptimizeResult):
+    """Outcome of :func:`minimize`, a :class:`scipy.optimize.OptimizeResult`.
 
-    Attributes
-    ----------
-    u : ndarray, shape (N,)
-        Best control history found.
-    cost : float
-        J(u).
-    grad_norm : float
-        |G| (Euclidean) at u.
-    iterations : int
-        CG iterations done (gradient evaluations - 1).
-    converged : bool
-        The gtol test passed, or the ftol test on ``patience`` consecutive iterations (a
-        failed line search or the iteration limit leaves it False).
-    message : str
-        Why the iteration stopped.
-    history : list of dict
-        One row per iteration (0 = initial guess): iteration, cost, grad_norm, alpha,
-        evaluations (line-search cost evaluations), restart (bool).
-    cost_evaluations, gradient_evaluations : int
-    wall_time : float
-        Seconds spent in :func:`minimize`.
+    Keys (also attributes) as scipy names them: ``x`` (best control history u, shape (N,)),
+    ``fun`` (J(x)), ``jac`` (the gradient dJ/du at x), ``success``, ``message``, ``nit``,
+    ``nfev`` (line-search cost evaluations), ``njev`` (gradient evaluations); and
+    ``grad_norm`` (|G| at x), ``history`` (list of dict, one row per iteration, 0 = the
+    initial guess: iteration, cost, grad_norm, alpha, evaluations, restart) and ``wall_time``
+    [s]. ``success`` is True only if the gtol test passed or the ftol test on ``patience``
+    consecutive iterations (a failed line search or the iteration limit leave it False).
+
+    The names of this code base are properties: ``u`` = x, ``cost`` = fun, ``converged`` =
+    success, ``iterations`` = nit, ``cost_evaluations`` = nfev, ``gradient_evaluations`` =
+    njev.
     """
 
-    u: np.ndarray
-    cost: float
-    grad_norm: float
-    iterations: int
-    converged: bool
-    message: str
-    history: list = field(default_factory=list)
-    cost_evaluations: int = 0
-    gradient_evaluations: int = 0
-    wall_time: float = 0.0
+    HISTORY_HEADER = 'iteration,cost,grad_norm,alpha,evaluations,restart'
+
+    u = property(lambda self: self['x'])
+    cost = property(lambda self: self['fun'])
+    converged = property(lambda self: self['success'])
+    iterations = property(lambda self: self['nit'])
+    cost_evaluations = property(lambda self: self['nfev'])
+    gradient_evaluations = property(lambda self: self['njev'])
 
     def cost_history(self) -> np.ndarray:
         """J per iteration, shape (iterations + 1,)."""
@@ -175,64 +164,10 @@ class OptimizationResult:
         return np.array([[row['iteration'], row['cost'], row['grad_norm'], row['alpha'],
                           row['evaluations'], float(row['restart'])] for row in self.history])
 
-    HISTORY_HEADER = 'iteration,cost,grad_norm,alpha,evaluations,restart'
-
     def write_history(self, path: str) -> None:
         """The history table as CSV with HISTORY_HEADER."""
         np.savetxt(path, self.history_table(), delimiter=',', header=self.HISTORY_HEADER,
                    comments='', fmt=['%d', '%.17g', '%.17g', '%.17g', '%d', '%d'])
-
-
-class IdentityPreconditioner:
-    """No preconditioning: M^-1 = I, metric |e|^2."""
-
-    def apply(self, g):
-        return g
-
-    def metric(self, e) -> float:
-        return float(e @ e)
-
-
-class SpectralPreconditioner:
-    """Zero-padded circulant (FFT) approximation of the inverse Hessian of an LTI problem.
-
-    For a nearly linear time-invariant system the Hessian of the discrete cost is close to a
-    Toeplitz matrix H_jk = c(j - k). Embedding it in a circulant C of length L >= 2N (the
-    impulse responses zero-padded, so no wrap-around couples the two ends of the horizon),
-    C is diagonal in the discrete Fourier basis with the symbol m(omega) > 0, and
-
-        M^-1 g = R C^-1 R^T g = irfft(rfft(g, L) / m, L)[:N]
-
-    (R restricts to the first N samples) approximates H^-1. ``metric`` returns the matching
-    curvature norm e^T R C R^T e (for the Taylor step). Both operators are symmetric positive
-    definite, so preconditioned CG stays a descent method whatever the approximation quality.
-
-    Parameters
-    ----------
-    symbol : ndarray, shape (L // 2 + 1,)
-        m(omega_j) at the rfft frequencies of length L, all > 0.
-    size : int
-        N, the number of variables.
-    length : int, optional
-        L (default 2N).
-    """
-
-    def __init__(self, symbol, size, length=None):
-        self.symbol = np.asarray(symbol, dtype=float)
-        self.size = int(size)
-        self.length = int(length or 2 * self.size)
-        if self.length < self.size:
-            raise ValueError('the circulant length must be >= N')
-        if self.symbol.shape != (self.length // 2 + 1,) or not np.all(self.symbol > 0):
-            raise ValueError('symbol must have shape (L // 2 + 1,) and be positive')
-
-    def apply(self, g):
-        L = self.length
-        return np.fft.irfft(np.fft.rfft(g, L) / self.symbol, L)[:self.size]
-
-    def metric(self, e) -> float:
-        L = self.length
-        return float(e @ np.fft.irfft(np.fft.rfft(e, L) * self.symbol, L)[:self.size])
 
 
 def _beta(variant, G_new, y_new, G_old, y_old, gy_old, powell):
@@ -252,6 +187,120 @@ def _beta(variant, G_new, y_new, G_old, y_old, gy_old, powell):
     return beta, beta == 0.0
 
 
+@dataclass
+class _Iterate:
+    """The CG iterate: u^k, J, G, y = M^-1 G, G^T y, the direction e and curvature data."""
+
+    u: np.ndarray
+    J: float
+    G: np.ndarray
+    y: np.ndarray
+    gy: float
+    e: np.ndarray
+    g_norm: float
+    kappa: float | None = None          # secant curvature per unit of the metric (step 5)
+    since_restart: int = 0
+
+
+class _CountedCost:
+    """phi(alpha) = J(base + alpha e) of the line searches, counting the evaluations."""
+
+    def __init__(self, problem):
+        self.problem, self.count = problem, 0
+
+    def along(self, base, direction):
+        def phi(alpha):
+            self.count += 1
+            return self.problem.cost(base + alpha * direction)
+        return phi
+
+
+def _search_along(cost, it: _Iterate, e, slope, preconditioner, settings):
+    """Steps 5-7 along e: (line search result, metric e^T M e)."""
+    metric = preconditioner.metric(e)
+    curvature = it.kappa * metric if it.kappa else None                 # step 5 model
+    ls = line_search(cost.along(it.u, e), it.J, slope, curvature=curvature,
+                     rtol=settings.line_rtol, max_eval=settings.line_max_eval)
+    return ls, metric
+
+
+def _search(cost, it: _Iterate, preconditioner, settings):
+    """Line search along e, or along -M^-1 G if e is no descent direction or its search fails.
+
+    Returns (line search result, direction, slope phi'(0), metric e^T M e, restarted).
+    """
+    e, slope = it.e, float(it.G @ it.e)                                 # phi'(0) = G^T e
+    restarted = it.since_restart == 0
+    if not slope < 0.0:                                                 # not descent
+        e, slope, restarted = -it.y, -it.gy, True
+    ls, metric = _search_along(cost, it, e, slope, preconditioner, settings)
+    if not ls.success and not restarted:                                # retry along -M^-1 G
+        failed = ls.evaluations
+        e, slope, restarted = -it.y, -it.gy, True
+        ls, metric = _search_along(cost, it, e, slope, preconditioner, settings)
+        ls.evaluations += failed
+    return ls, e, slope, metric, restarted
+
+
+def _advance(problem, it: _Iterate, ls, e, slope, metric, preconditioner, settings,
+             restart_every) -> float:
+    """Accept u + alpha e (eq. 84), new gradient (steps 1-3) and direction (step 4).
+
+    Updates ``it`` in place; returns the cost decrease.
+    """
+    u_new = it.u + ls.alpha * e                                      # eq. (84)
+    J_new, G_new = problem.cost_and_gradient(u_new)                  # steps 1-3
+    # Secant curvature of phi along e, per unit of the metric e^T M e (step 5).
+    secant = (float(G_new @ e) - slope) / ls.alpha
+    if secant > 0.0 and math.isfinite(secant) and metric > 0.0:
+        it.kappa = secant / metric
+    y_new = preconditioner.apply(G_new)
+    beta, is_restart = _beta(settings.variant, G_new, y_new, it.G, it.y, it.gy,
+                             settings.powell)
+    it.since_restart += 1
+    if it.since_restart >= restart_every:
+        beta, is_restart = 0.0, True
+    if is_restart:
+        it.since_restart = 0
+    decrease = it.J - J_new
+    it.u, it.G, it.J, it.y = u_new, G_new, J_new, y_new
+    it.gy = float(it.G @ it.y)
+    it.g_norm = float(np.linalg.norm(it.G))
+    it.e = -it.y + beta * e                                          # step 4
+    return decrease
+
+
+def _stop_test(it: _Iterate, decrease, g_norm0, small_steps, settings):
+    """Convergence tests after an accepted step: (converged, message, small_steps)."""
+    if it.g_norm <= settings.gtol * g_norm0:
+        return True, (f'gradient norm {it.g_norm:.3e} <= gtol {settings.gtol:g} x '
+                      f'initial {g_norm0:.3e}'), small_steps
+    if decrease <= settings.ftol * max(abs(it.J), 1e-300):
+        small_steps += 1
+        if small_steps >= settings.patience:
+            return True, (f'relative cost decrease <= ftol {settings.ftol:g} on '
+                          f'{settings.patience} consecutive iterations'), small_steps
+        return False, None, small_steps
+    return False, None, 0
+
+
+def _failure_message(iteration, it, g_norm0, small_steps, settings):
+    # No stopping test has passed (or the loop would have ended): this is not convergence,
+    # whatever the earlier decreases were.
+    return (f'line search failed: no decrease along the steepest-descent direction after '
+            f'iteration {iteration} (|G| = {it.g_norm:.3e} > gtol {settings.gtol:g} x '
+            f'initial {g_norm0:.3e}; relative decrease <= ftol {settings.ftol:g} on '
+            f'{small_steps} of {settings.patience} consecutive iterations); not converged')
+
+
+def _progress_bar(progress, total):
+    if not (progress or progress is None):
+        return None
+    from tqdm import tqdm
+    return tqdm(total=total, desc='optimize', unit='it', file=sys.stderr, dynamic_ncols=True,
+                leave=True, mininterval=0.2, disable=None if progress is None else False)
+
+
 def minimize(problem, u0=None, settings: OptimizerSettings | None = None, progress=False,
              callback=None, preconditioner=None) -> OptimizationResult:
     """Nonlinear CG with Taylor step, golden bracketing and Brent line search (steps 1-7).
@@ -264,7 +313,7 @@ def minimize(problem, u0=None, settings: OptimizerSettings | None = None, progre
         ``preconditioner`` is given and the problem has ``build_preconditioner()``, that is
         called right after the first gradient evaluation (it may use that sweep's data).
     u0 : ndarray, shape (N,), optional
-        Initial control history u^0.
+        Initial control history u^0 (e.g. a warm start).
     settings : OptimizerSettings, optional
     progress : bool or None
         Show a tqdm progress bar on stderr (iteration, cost, |G|); None: only on a terminal.
@@ -281,17 +330,8 @@ def minimize(problem, u0=None, settings: OptimizerSettings | None = None, progre
     start = time.perf_counter()
     settings = settings or OptimizerSettings()
     u = np.array(problem.initial_guess() if u0 is None else u0, dtype=np.float64)
-    n_var = u.shape[0]
-    restart_every = settings.restart_every or n_var
-    n_cost = 0
-
-    def phi_factory(base, direction):
-        def phi(alpha):
-            nonlocal n_cost
-            n_cost += 1
-            return problem.cost(base + alpha * direction)
-        return phi
-
+    restart_every = settings.restart_every or u.shape[0]
+    cost = _CountedCost(problem)
     J, G = problem.cost_and_gradient(u)                                  # steps 1-3
     n_grad = 1
     if preconditioner is None:
@@ -299,100 +339,42 @@ def minimize(problem, u0=None, settings: OptimizerSettings | None = None, progre
             preconditioner = problem.build_preconditioner()
         else:
             preconditioner = IdentityPreconditioner()
-    g_norm0 = g_norm = float(np.linalg.norm(G))
-    history = [dict(iteration=0, cost=J, grad_norm=g_norm, alpha=0.0, evaluations=0,
-                    restart=True)]
     y = preconditioner.apply(G)                                          # M^-1 G
-    gy = float(G @ y)
-    e = -y
-    kappa = None
-    since_restart = 0
-    small_steps = 0
+    it = _Iterate(u=u, J=J, G=G, y=y, gy=float(G @ y), e=-y, g_norm=float(np.linalg.norm(G)))
+    g_norm0 = it.g_norm
+    history = [dict(iteration=0, cost=J, grad_norm=g_norm0, alpha=0.0, evaluations=0,
+                    restart=True)]
     converged, message = False, f'iteration limit {settings.max_iter} reached'
     if g_norm0 == 0.0:
         converged, message = True, 'zero gradient at the initial guess'
-    bar = None
-    if progress or progress is None:
-        from tqdm import tqdm
-        bar = tqdm(total=settings.max_iter, desc='optimize', unit='it', file=sys.stderr,
-                   dynamic_ncols=True, leave=True, mininterval=0.2,
-                   disable=None if progress is None else False)
-    iteration = 0
+    small_steps = iteration = 0
+    bar = _progress_bar(progress, settings.max_iter)
     try:
         while not converged and iteration < settings.max_iter:
-            iteration += 1
-            slope = float(G @ e)                                         # phi'(0) = G^T e
-            restarted = since_restart == 0
-            if not slope < 0.0:                                          # not descent
-                e, slope, restarted = -y, -gy, True
-            metric = preconditioner.metric(e)
-            curvature = kappa * metric if kappa else None                # step 5 model
-            ls = line_search(phi_factory(u, e), J, slope, curvature=curvature,
-                             rtol=settings.line_rtol, max_eval=settings.line_max_eval)
-            if not ls.success and not restarted:                         # retry along -M^-1 G
-                e, slope, restarted = -y, -gy, True
-                metric = preconditioner.metric(e)
-                curvature = kappa * metric if kappa else None
-                ls2 = line_search(phi_factory(u, e), J, slope, curvature=curvature,
-                                  rtol=settings.line_rtol, max_eval=settings.line_max_eval)
-                ls2.evaluations += ls.evaluations
-                ls = ls2
+            ls, e, slope, metric, restarted = _search(cost, it, preconditioner, settings)
             if not ls.success:
-                # No stopping test has passed (or the loop would have ended): this is not
-                # convergence, whatever the earlier decreases were. ``converged`` means only
-                # the gtol test or ftol on ``patience`` consecutive iterations.
-                iteration -= 1
                 converged = False
-                message = (f'line search failed: no decrease along the steepest-descent '
-                           f'direction after iteration {iteration} (|G| = {g_norm:.3e} > '
-                           f'gtol {settings.gtol:g} x initial {g_norm0:.3e}; relative '
-                           f'decrease <= ftol {settings.ftol:g} on {small_steps} of '
-                           f'{settings.patience} consecutive iterations); not converged')
+                message = _failure_message(iteration, it, g_norm0, small_steps, settings)
                 break
-            u_new = u + ls.alpha * e                                     # eq. (84)
-            J_new, G_new = problem.cost_and_gradient(u_new)              # steps 1-3
+            iteration += 1
+            decrease = _advance(problem, it, ls, e, slope, metric, preconditioner, settings,
+                                restart_every)
             n_grad += 1
-            # Secant curvature of phi along e, per unit of the metric e^T M e (step 5).
-            secant = (float(G_new @ e) - slope) / ls.alpha
-            if secant > 0.0 and math.isfinite(secant) and metric > 0.0:
-                kappa = secant / metric
-            y_new = preconditioner.apply(G_new)
-            beta, is_restart = _beta(settings.variant, G_new, y_new, G, y, gy,
-                                     settings.powell)
-            since_restart += 1
-            if since_restart >= restart_every:
-                beta, is_restart = 0.0, True
-            if is_restart:
-                since_restart = 0
-            decrease = J - J_new
-            u, G, J, y = u_new, G_new, J_new, y_new
-            gy = float(G @ y)
-            g_norm = float(np.linalg.norm(G))
-            e = -y + beta * e                                            # step 4
-            history.append(dict(iteration=iteration, cost=J, grad_norm=g_norm,
+            history.append(dict(iteration=iteration, cost=it.J, grad_norm=it.g_norm,
                                 alpha=ls.alpha, evaluations=ls.evaluations,
                                 restart=bool(restarted)))
             if bar is not None:
                 bar.update(1)
-                bar.set_postfix_str(f'J={J:.6g} |G|={g_norm:.3e}', refresh=False)
+                bar.set_postfix_str(f'J={it.J:.6g} |G|={it.g_norm:.3e}', refresh=False)
             if callback is not None:
-                callback(iteration, u, J, G)
-            if g_norm <= settings.gtol * g_norm0:
-                converged = True
-                message = (f'gradient norm {g_norm:.3e} <= gtol {settings.gtol:g} x '
-                           f'initial {g_norm0:.3e}')
-            elif decrease <= settings.ftol * max(abs(J), 1e-300):
-                small_steps += 1
-                if small_steps >= settings.patience:
-                    converged = True
-                    message = (f'relative cost decrease <= ftol {settings.ftol:g} on '
-                               f'{settings.patience} consecutive iterations')
-            else:
-                small_steps = 0
+                callback(iteration, it.u, it.J, it.G)
+            converged, text, small_steps = _stop_test(it, decrease, g_norm0, small_steps,
+                                                      settings)
+            message = text or message
     finally:
         if bar is not None:
             bar.close()
-    return OptimizationResult(u=u, cost=J, grad_norm=g_norm, iterations=iteration,
-                              converged=converged, message=message, history=history,
-                              cost_evaluations=n_cost, gradient_evaluations=n_grad,
+    return OptimizationResult(x=it.u, fun=it.J, jac=it.G, success=converged, message=message,
+                              nit=iteration, nfev=cost.count, njev=n_grad,
+                              grad_norm=it.g_norm, history=history,
                               wall_time=time.perf_counter() - start)

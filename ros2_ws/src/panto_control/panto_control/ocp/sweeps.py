@@ -1,7 +1,7 @@
 """Compiled forward sweep for the RK4-stage quadrature variant of the discrete problem.
 
 (The node sweeps, with or without the projection, are
-:func:`panto_sim.kernels.simulate_sensitivities`.) The running cost can also be integrated
+:func:`panto_control.ocp.sensitivities.simulate_sensitivities`.) The running cost can also be integrated
 by the *same* RK4 scheme as the state (the cost integral as an extra, unprojected state
 c_dot = g(z, u, F), the usual multiple-shooting formulation):
 
@@ -9,7 +9,7 @@ c_dot = g(z, u, F), the usual multiple-shooting formulation):
     y1 = z_k, y2 = z_k + dt/2 k1, y3 = z_k + dt/2 k2, y4 = z_k + dt k3       (RK4 stages)
 
 with F(y_i) of eq. (88) at the stage times. :func:`stage_sweep` performs the forward sweep of
-the projected RK4 step (bit-for-bit the simulator's :func:`panto_sim.kernels.rk4_step`),
+the projected RK4 step (the simulator's stages, :func:`panto_sim.model.kernels.rk4_stages`),
 accumulates this quadrature and, on request, the exact step Jacobians Jz_k, Ju_k and the
 exact partials d(cost_k)/dz_k, d(cost_k)/du_k (the stage states differentiated through the
 RK4 recursion with the analytic A_c = dn/dz, B_c = dn/du of eq. 78).
@@ -21,12 +21,12 @@ import numba
 import numpy as np
 from panto_sim.model import kernels
 
+from panto_control.ocp.sensitivities import (chain_projection, contact_force_gradient,
+                                             rk4_tangents)
+
 _jit = numba.njit(cache=True, nogil=True)
-_state_function = kernels.state_function
-_state_function_jacobian = kernels.state_function_jacobian
-_project = kernels.project
 _contact_force = kernels.contact_force
-_contact_force_gradient = kernels.contact_force_gradient
+_contact_force_gradient = contact_force_gradient
 
 
 @_jit
@@ -55,7 +55,7 @@ def stage_sweep(P, z0, u, s_stage, sd_stage, dt, dep, ind, projection, Qz, zr, Q
     Parameters
     ----------
     P : ndarray
-        Kernel parameter vector (:func:`panto_sim.kernels.parameter_vector`).
+        Kernel parameter vector (:func:`panto_sim.model.kernels.parameter_vector`).
     z0 : ndarray, shape (8,)
         Projected initial state.
     u : ndarray, shape (N,)
@@ -88,15 +88,15 @@ def stage_sweep(P, z0, u, s_stage, sd_stage, dt, dep, ind, projection, Qz, zr, Q
     (status, step, running_cost)
     """
     n = u.shape[0]
-    eye = np.eye(8)
-    k1 = np.empty(8)
-    k2 = np.empty(8)
-    k3 = np.empty(8)
-    k4 = np.empty(8)
-    y = np.empty(8)
+    Y = np.empty((4, 8))
+    K = np.empty((4, 8))
+    Yz = np.empty((4, 8, 8))
+    Yu = np.empty((4, 8))
+    Phi_z = np.empty((8, 8))
+    Phi_u = np.empty(8)
+    g = np.empty(4)
     dg = np.empty(8)
-    Nz = np.empty((8, 8))
-    Nu = np.empty(8)
+    gz = np.empty(8)
     dFs = np.empty(2)
     running = 0.0
     for i in range(8):
@@ -109,72 +109,30 @@ def stage_sweep(P, z0, u, s_stage, sd_stage, dt, dep, ind, projection, Qz, zr, Q
         F[k] = _contact_force(P, z, s3[0], sd3[0])
         if with_jac:
             _contact_force_gradient(P, z, s3[0], sd3[0], dF[k], dFs)
-        # stage 1
-        ok = _state_function(P, z, uk, s3[0], sd3[0], k1)
-        g1 = _stage_g(P, z, s3[0], sd3[0], Qz, zr, QF, Fr, with_jac, dg)
+        status = kernels.rk4_step_stages(P, z, uk, s3, sd3, dt, dep, ind, projection, Z[k + 1],
+                                         Y, K)
+        if status != kernels.STATUS_OK:
+            return status, k, running
         if with_jac:
-            _state_function_jacobian(P, z, uk, s3[0], sd3[0], Nz, Nu)
-            K1 = Nz.copy()
-            Ku1 = Nu.copy()
-            gz = dg.copy()                           # dy1/dz = I, dy1/du = 0
-            gu = 0.0
-        # stage 2
-        for i in range(8):
-            y[i] = z[i] + 0.5 * dt * k1[i]
-        ok &= _state_function(P, y, uk, s3[1], sd3[1], k2)
-        g2 = _stage_g(P, y, s3[1], sd3[1], Qz, zr, QF, Fr, with_jac, dg)
-        if with_jac:
-            Y = eye + 0.5 * dt * K1                  # dy2/dz
-            Yu = 0.5 * dt * Ku1                      # dy2/du
-            gz += 2.0 * (Y.T @ dg)
-            gu += 2.0 * (Yu @ dg)
-            _state_function_jacobian(P, y, uk, s3[1], sd3[1], Nz, Nu)
-            K2 = Nz @ Y
-            Ku2 = Nz @ Yu + Nu
-        # stage 3
-        for i in range(8):
-            y[i] = z[i] + 0.5 * dt * k2[i]
-        ok &= _state_function(P, y, uk, s3[1], sd3[1], k3)
-        g3 = _stage_g(P, y, s3[1], sd3[1], Qz, zr, QF, Fr, with_jac, dg)
-        if with_jac:
-            Y = eye + 0.5 * dt * K2
-            Yu = 0.5 * dt * Ku2
-            gz += 2.0 * (Y.T @ dg)
-            gu += 2.0 * (Yu @ dg)
-            _state_function_jacobian(P, y, uk, s3[1], sd3[1], Nz, Nu)
-            K3 = Nz @ Y
-            Ku3 = Nz @ Yu + Nu
-        # stage 4
-        for i in range(8):
-            y[i] = z[i] + dt * k3[i]
-        ok &= _state_function(P, y, uk, s3[2], sd3[2], k4)
-        g4 = _stage_g(P, y, s3[2], sd3[2], Qz, zr, QF, Fr, with_jac, dg)
-        if with_jac:
-            Y = eye + dt * K3
-            Yu = dt * Ku3
-            gz += Y.T @ dg
-            gu += Yu @ dg
-            _state_function_jacobian(P, y, uk, s3[2], sd3[2], Nz, Nu)
-            K4 = Nz @ Y
-            Ku4 = Nz @ Yu + Nu
+            rk4_tangents(P, Y, uk, s3, sd3, dt, Yz, Yu, Phi_z, Phi_u)
+        gu = 0.0
+        for stage in range(4):                   # g at the stage states, chained to z_k, u_k
+            j = kernels.RK4_SAMPLE[stage]
+            g[stage] = _stage_g(P, Y[stage], s3[j], sd3[j], Qz, zr, QF, Fr, with_jac, dg)
+            if with_jac:
+                if stage == 0:                   # dy_0/dz = I, dy_0/du = 0
+                    gz[:] = dg
+                else:
+                    w = kernels.RK4_WEIGHTS[stage]
+                    gz += w * (Yz[stage].T @ dg)
+                    gu += w * (Yu[stage] @ dg)
         du = uk - ur
-        running += dt / 6.0 * (g1 + 2.0 * g2 + 2.0 * g3 + g4) + 0.5 * dt * Qu * du * du
-        out = Z[k + 1]
-        for i in range(8):
-            out[i] = z[i] + dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
-        if not ok or not kernels.finite(out):                   # noqa: SLF001
-            return kernels.STATUS_NONFINITE, k, running
-        if projection:
-            status = _project(P, out, dep, ind)
-            if status != kernels.STATUS_OK:
-                return status, k, running
+        running += dt / 6.0 * (g[0] + 2.0 * g[1] + 2.0 * g[2] + g[3]) + 0.5 * dt * Qu * du * du
         if with_jac:
             for i in range(8):
                 phi[k, i] = dt / 6.0 * gz[i]
             psi[k] = dt / 6.0 * gu + dt * Qu * du
-            Phi_z = eye + dt / 6.0 * (K1 + 2.0 * K2 + 2.0 * K3 + K4)
-            Phi_u = dt / 6.0 * (Ku1 + 2.0 * Ku2 + 2.0 * Ku3 + Ku4)
-            kernels.chain_projection(P, out, dep, ind, projection, Phi_z, Phi_u, Jz[k], Ju[k])
+            chain_projection(P, Z[k + 1], dep, ind, projection, Phi_z, Phi_u, Jz[k], Ju[k])
     F[n] = _contact_force(P, Z[n], s_stage[n - 1, 2], sd_stage[n - 1, 2])
     if with_jac:
         _contact_force_gradient(P, Z[n], s_stage[n - 1, 2], sd_stage[n - 1, 2], dF[n], dFs)

@@ -5,8 +5,9 @@ support s(t), s_dot(t) sampled at the stage times t, t + dt/2, t + dt; then the 
 coordinates are projected onto f(q) = 0 by Newton-Raphson and the dependent velocities are
 solved from A q_dot = 0.
 
-:class:`Integrator` is the compiled fast path (:mod:`panto_sim.kernels`);
-:func:`reference_simulate` the straightforward numpy version on :mod:`panto_sim.model`.
+:class:`Integrator` is the compiled fast path (:mod:`panto_sim.model.kernels`);
+:func:`reference_simulate` the straightforward numpy version on
+:mod:`panto_sim.model.reference` (the same RK4 tableau, ``kernels.RK4_*``).
 """
 
 from __future__ import annotations
@@ -228,12 +229,12 @@ def reference_simulate(params: PantographParameters, u=None, dt=None, duration=N
     Z = [z]
     for k in range(steps):
         t = k * dt
-        (s0, s1, s2), (v0, v1, v2), _ = support_motion(params, [t, t + dt / 2, t + dt])
-        n = model.state_derivative
-        k1 = n(z, u[k], s0, v0)
-        k2 = n(z + dt / 2 * k1, u[k], s1, v1)
-        k3 = n(z + dt / 2 * k2, u[k], s1, v1)
-        k4 = n(z + dt * k3, u[k], s2, v2)
+        s3, v3, _ = support_motion(params, [t, t + dt / 2, t + dt])
+        slopes = []
+        for c, j in zip(kernels.RK4_C, kernels.RK4_SAMPLE):     # the step's RK4 tableau
+            y = z + c * dt * slopes[-1] if slopes else z
+            slopes.append(model.state_derivative(y, u[k], s3[j], v3[j]))
+        k1, k2, k3, k4 = slopes
         z = z + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
         if projection:
             z = reference_project(model, z, dep, ind)

@@ -1,10 +1,10 @@
-"""Compiled (numba) fast path of the model, the integrator and the step sensitivities.
+"""Compiled (numba) fast path of the model and the integrator step.
 
-The scalar model terms come from :mod:`panto_sim._generated` (sympy, see
-``scripts/generate_kernels``); this module adds the Udwadia-Kalaba solve (eqs. 51-56), the
-RK4 step with generalized coordinate partitioning (Sect. 6.1) and, for the optimizer, the
-exact Jacobians of one discrete step. :mod:`panto_sim.model` is the readable reference these
-kernels are tested against.
+The scalar model terms come from :mod:`panto_sim.model._generated` (sympy, see
+``scripts/generate_kernels``); this module adds the Udwadia-Kalaba solve (eqs. 51-56) and the
+RK4 step with generalized coordinate partitioning (Sect. 6.1), its tableau written once
+(``RK4_*``, :func:`rk4_stages`). :mod:`panto_sim.model.reference` is the readable reference
+these kernels are tested against.
 
 Status codes returned by the loops: see ``STATUS_*``.
 """
@@ -40,8 +40,6 @@ _jit = numba.njit(cache=True, fastmath=False, nogil=True)
 _dynamics_terms = _jit(gen.dynamics_terms)
 _constraint_terms = _jit(gen.constraint_terms)
 _contact_force = _jit(gen.contact_force)
-_contact_force_gradient = _jit(gen.contact_force_gradient)
-_kkt_residual_jacobian = _jit(gen.kkt_residual_jacobian)
 
 
 def parameter_vector(params) -> np.ndarray:
@@ -83,17 +81,25 @@ def _chol_solve4(Lc, rhs, out):
 
 
 @_jit
+def dynamics_terms(P, z, u, s, sd):
+    """Mass matrix M (4x4), applied forces Q (4,), constraint Jacobian A (2x4) and the
+    constraint right-hand side b (2,) of eq. (50) at state z (8,) (the generated terms)."""
+    M = np.empty((4, 4))
+    Q = np.empty(4)
+    A = np.empty((2, 4))
+    b = np.empty(2)
+    _dynamics_terms(P, z, s, sd, u, M, Q, A, b)
+    return M, Q, A, b
+
+
+@_jit
 def udwadia_kalaba(P, z, u, s, sd, qdd, qc):
     """Constrained accelerations q_ddot = a + F e and constraint forces Q_c = G e.
 
     Eqs. (51)-(56): a = M^-1 Q, e = b - A a, B = M^-1 A^T, D = (A M^-1 A^T)^-1,
     F = B D, G = A^T D. Fills ``qdd`` (4,) and ``qc`` (4,); returns False if M is not SPD.
     """
-    M = np.empty((4, 4))
-    Q = np.empty(4)
-    A = np.empty((2, 4))
-    b = np.empty(2)
-    _dynamics_terms(P, z, s, sd, u, M, Q, A, b)
+    M, Q, A, b = dynamics_terms(P, z, u, s, sd)
     Lc = np.zeros((4, 4))
     if not _cholesky4(M, Lc):
         return False
@@ -218,6 +224,64 @@ def _finite(z):
     return True
 
 
+#: The classical RK4 tableau of the step (Sect. 6.1), the one place it is written: stage i
+#: evaluates n of eq. (87) at y_i = z + RK4_C[i] dt k_{i-1} (y_0 = z) with the support
+#: sample RK4_SAMPLE[i] of (t, t + dt/2, t + dt); the step is z + dt/6 (k_0 + 2 k_1 + 2 k_2
+#: + k_3) (weights RK4_WEIGHTS / 6).
+RK4_C = (0.0, 0.5, 0.5, 1.0)
+RK4_SAMPLE = (0, 1, 1, 2)
+RK4_WEIGHTS = (1.0, 2.0, 2.0, 1.0)
+
+
+@_jit
+def rk4_stage_state(z, k_prev, stage, dt, y):
+    """Stage state y_i = z + RK4_C[i] dt k_{i-1} into ``y`` (8,); y_0 = z (k_prev unused)."""
+    if stage == 0:
+        for i in range(8):
+            y[i] = z[i]
+    else:
+        c = RK4_C[stage] * dt
+        for i in range(8):
+            y[i] = z[i] + c * k_prev[i]
+
+
+@_jit
+def rk4_stages(P, z, u, s3, sd3, dt, Y, K):
+    """The four RK4 stages from z (8,): stage states Y (4, 8) and slopes K (4, 8) = n(Y_i).
+
+    ``s3``/``sd3`` (3,): support displacement/velocity at t, t + dt/2, t + dt; u is held.
+    Returns False if a mass matrix was not SPD.
+    """
+    ok = True
+    for stage in range(4):
+        rk4_stage_state(z, K[stage - 1], stage, dt, Y[stage])
+        j = RK4_SAMPLE[stage]
+        ok &= state_function(P, Y[stage], u, s3[j], sd3[j], K[stage])
+    return ok
+
+
+@_jit
+def rk4_combine(z, K, dt, out):
+    """out = z + dt/6 (k_0 + 2 k_1 + 2 k_2 + k_3), the RK4 update from the slopes K (4, 8)."""
+    for i in range(8):
+        out[i] = z[i] + dt / 6.0 * (K[0, i] + 2.0 * K[1, i] + 2.0 * K[2, i] + K[3, i])
+
+
+@_jit
+def rk4_step_stages(P, z, u, s3, sd3, dt, dep, ind, projection, out, Y, K):
+    """:func:`rk4_step` into caller buffers Y, K (4, 8) that keep its stages (:func:`rk4_stages`).
+
+    The optimizer's sensitivities differentiate the step from these stages.
+    """
+    ok = rk4_stages(P, z, u, s3, sd3, dt, Y, K)
+    rk4_combine(z, K, dt, out)
+    if not ok or not _finite(out):
+        return STATUS_NONFINITE
+    if projection:
+        return project(P, out, dep, ind)
+    return STATUS_OK
+
+
 @_jit
 def rk4_step(P, z, u, s3, sd3, dt, dep, ind, projection, out):
     """One classical RK4 step from z (8,) into ``out`` (8,), then the projection.
@@ -225,28 +289,8 @@ def rk4_step(P, z, u, s3, sd3, dt, dep, ind, projection, out):
     ``s3``/``sd3`` (3,) are the support displacement/velocity at t, t + dt/2 and t + dt (the
     stage times); u is held over the step. Returns a status code.
     """
-    k1 = np.empty(8)
-    k2 = np.empty(8)
-    k3 = np.empty(8)
-    k4 = np.empty(8)
-    zs = np.empty(8)
-    ok = state_function(P, z, u, s3[0], sd3[0], k1)
-    for i in range(8):
-        zs[i] = z[i] + 0.5 * dt * k1[i]
-    ok &= state_function(P, zs, u, s3[1], sd3[1], k2)
-    for i in range(8):
-        zs[i] = z[i] + 0.5 * dt * k2[i]
-    ok &= state_function(P, zs, u, s3[1], sd3[1], k3)
-    for i in range(8):
-        zs[i] = z[i] + dt * k3[i]
-    ok &= state_function(P, zs, u, s3[2], sd3[2], k4)
-    for i in range(8):
-        out[i] = z[i] + dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
-    if not ok or not _finite(out):
-        return STATUS_NONFINITE
-    if projection:
-        return project(P, out, dep, ind)
-    return STATUS_OK
+    return rk4_step_stages(P, z, u, s3, sd3, dt, dep, ind, projection, out,
+                           np.empty((4, 8)), np.empty((4, 8)))
 
 
 @_jit
@@ -277,188 +321,5 @@ def contact_force(P, z, s, sd):
     return _contact_force(P, z, s, sd)
 
 
-@_jit
-def contact_force_gradient(P, z, s, sd, dF, dFs):
-    """dF/dz (8,) and dF/d(s, s_dot) (2,) of eq. (88), filled in place."""
-    _contact_force_gradient(P, z, s, sd, dF, dFs)
-
-
 #: Public name of the finiteness check used after every step.
 finite = _finite
-
-
-# ---------------------------------------------------------------------------- sensitivities
-@_jit
-def state_function_jacobian(P, z, u, s, sd, Nz, Nu):
-    """Exact A_c = dn/dz (8x8) and B_c = dn/du (8,) of eq. (78) at (z, u).
-
-    Implicit differentiation of the KKT system of eq. (50), K w = [Q; b] with w = [q_ddot,
-    mu]: dw/dz = -K^-1 dr/dz, where r is the KKT residual (symbolic partials, generated).
-    The Udwadia-Kalaba and the KKT accelerations coincide (M SPD, A full row rank).
-    """
-    M = np.empty((4, 4))
-    Q = np.empty(4)
-    A = np.empty((2, 4))
-    b = np.empty(2)
-    _dynamics_terms(P, z, s, sd, u, M, Q, A, b)
-    K = np.zeros((6, 6))
-    rhs = np.empty(6)
-    for i in range(4):
-        for j in range(4):
-            K[i, j] = M[i, j]
-        for j in range(2):
-            K[i, 4 + j] = A[j, i]
-            K[4 + j, i] = A[j, i]
-        rhs[i] = Q[i]
-    rhs[4] = b[0]
-    rhs[5] = b[1]
-    w = np.linalg.solve(K, rhs)
-    Rz = np.empty((6, 8))
-    Ru = np.empty(6)
-    Rs = np.empty((6, 2))
-    _kkt_residual_jacobian(P, z, w, s, sd, u, Rz, Ru, Rs)
-    rhs_all = np.empty((6, 9))
-    for i in range(6):
-        for j in range(8):
-            rhs_all[i, j] = -Rz[i, j]
-        rhs_all[i, 8] = -Ru[i]
-    dw = np.linalg.solve(K, rhs_all)
-    for i in range(8):
-        for j in range(8):
-            Nz[i, j] = 0.0
-        Nu[i] = 0.0
-    for i in range(4):
-        Nz[i, 4 + i] = 1.0
-        for j in range(8):
-            Nz[4 + i, j] = dw[i, j]
-        Nu[4 + i] = dw[i, 8]
-
-
-@_jit
-def projection_jacobian(P, z, dep, ind, Pz):
-    """d(projected state)/d(unprojected state) (8x8) at a projected state z.
-
-    q_d = phi(q_i) on f = 0: dq_d/dq_i = S = -A_d^-1 A_i; q_d_dot = S q_i_dot, whose
-    q-derivative is -A_d^-1 (dA/dq_k) q_dot (Sect. 6.1 partitioning, differentiated).
-    """
-    f = np.empty(2)
-    A = np.empty((2, 4))
-    _constraint_terms(P, z, f, A)
-    i0, i1 = dep[0], dep[1]
-    det = A[0, i0] * A[1, i1] - A[0, i1] * A[1, i0]
-    inv = np.empty((2, 2))
-    inv[0, 0], inv[0, 1] = A[1, i1] / det, -A[0, i1] / det
-    inv[1, 0], inv[1, 1] = -A[1, i0] / det, A[0, i0] / det
-    S = np.empty((2, 2))                                    # dq_d / dq_i
-    for r in range(2):
-        for c in range(2):
-            S[r, c] = -(inv[r, 0] * A[0, ind[c]] + inv[r, 1] * A[1, ind[c]])
-    dq = np.zeros((4, 4))                                   # d q_proj / d q_in
-    for c in range(2):
-        dq[ind[c], ind[c]] = 1.0
-        for r in range(2):
-            dq[dep[r], ind[c]] = S[r, c]
-    # dA/dq_k q_dot: column k of A is 2 L_k [-sin, cos](theta_k) -> 2 L_k [-cos, -sin] th_k'
-    lengths = np.array([2.0 * P[0], 2.0 * P[1], 2.0 * P[2], 0.0])
-    dvd_dq = np.zeros((2, 4))                               # d v_d / d q_proj
-    for k in range(3):
-        g0 = -lengths[k] * np.cos(z[k]) * z[4 + k]
-        g1 = -lengths[k] * np.sin(z[k]) * z[4 + k]
-        for r in range(2):
-            dvd_dq[r, k] = -(inv[r, 0] * g0 + inv[r, 1] * g1)
-    for i in range(8):
-        for j in range(8):
-            Pz[i, j] = 0.0
-    for i in range(4):
-        for j in range(4):
-            Pz[i, j] = dq[i, j]
-    for c in range(2):
-        Pz[4 + ind[c], 4 + ind[c]] = 1.0
-        for r in range(2):
-            Pz[4 + dep[r], 4 + ind[c]] = S[r, c]
-    for r in range(2):
-        for j in range(4):
-            acc = 0.0
-            for k in range(4):
-                acc += dvd_dq[r, k] * dq[k, j]
-            Pz[4 + dep[r], j] = acc
-
-
-@_jit
-def chain_projection(P, z_next, dep, ind, projection, Phi_z, Phi_u, Jz, Ju):
-    """Jacobians of the projected step: Jz = P' Phi_z, Ju = P' Phi_u (P' = I unprojected)."""
-    if projection:
-        Pz = np.empty((8, 8))
-        projection_jacobian(P, z_next, dep, ind, Pz)
-        Jz[:, :] = Pz @ Phi_z
-        Ju[:] = Pz @ Phi_u
-    else:
-        Jz[:, :] = Phi_z
-        Ju[:] = Phi_u
-
-
-@_jit
-def rk4_step_jacobian(P, z, u, s3, sd3, dt, Jz, Ju):
-    """Exact Jacobians of the (unprojected) RK4 step map w.r.t. z (8x8) and u (8,)."""
-    eye = np.eye(8)
-    k = np.empty(8)
-    zs = np.empty(8)
-    N1 = np.empty((8, 8))
-    Nu = np.empty(8)
-    # stage 1
-    state_function(P, z, u, s3[0], sd3[0], k)
-    state_function_jacobian(P, z, u, s3[0], sd3[0], N1, Nu)
-    K1 = N1.copy()
-    Ku1 = Nu.copy()
-    # stage 2
-    for i in range(8):
-        zs[i] = z[i] + 0.5 * dt * k[i]
-    state_function(P, zs, u, s3[1], sd3[1], k)
-    state_function_jacobian(P, zs, u, s3[1], sd3[1], N1, Nu)
-    K2 = N1 @ (eye + 0.5 * dt * K1)
-    Ku2 = N1 @ (0.5 * dt * Ku1) + Nu
-    # stage 3
-    for i in range(8):
-        zs[i] = z[i] + 0.5 * dt * k[i]
-    state_function(P, zs, u, s3[1], sd3[1], k)
-    state_function_jacobian(P, zs, u, s3[1], sd3[1], N1, Nu)
-    K3 = N1 @ (eye + 0.5 * dt * K2)
-    Ku3 = N1 @ (0.5 * dt * Ku2) + Nu
-    # stage 4
-    for i in range(8):
-        zs[i] = z[i] + dt * k[i]
-    state_function_jacobian(P, zs, u, s3[2], sd3[2], N1, Nu)
-    K4 = N1 @ (eye + dt * K3)
-    Ku4 = N1 @ (dt * Ku3) + Nu
-    Jz[:, :] = eye + dt / 6.0 * (K1 + 2.0 * K2 + 2.0 * K3 + K4)
-    Ju[:] = dt / 6.0 * (Ku1 + 2.0 * Ku2 + 2.0 * Ku3 + Ku4)
-
-
-@_jit
-def simulate_sensitivities(P, z0, u, s_stage, sd_stage, dt, dep, ind, projection, Z, F, dF,
-                           Jz, Ju):
-    """Forward sweep of the discrete optimal control problem.
-
-    Fills the trajectory Z (N+1, 8), the contact force F (N+1,), its gradient dF/dz
-    (N+1, 8), and the exact Jacobians of each step z_{k+1} = P(Phi(z_k, u_k)) (P the
-    projection, or the identity with ``projection`` False): Jz (N, 8, 8) and Ju (N, 8).
-    Returns (status, step).
-    """
-    n = u.shape[0]
-    dFs = np.empty(2)
-    Phi_z = np.empty((8, 8))
-    Phi_u = np.empty(8)
-    for i in range(8):
-        Z[0, i] = z0[i]
-    for k in range(n):
-        F[k] = _contact_force(P, Z[k], s_stage[k, 0], sd_stage[k, 0])
-        _contact_force_gradient(P, Z[k], s_stage[k, 0], sd_stage[k, 0], dF[k], dFs)
-        status = rk4_step(P, Z[k], u[k], s_stage[k], sd_stage[k], dt, dep, ind, projection,
-                          Z[k + 1])
-        if status != STATUS_OK:
-            return status, k
-        rk4_step_jacobian(P, Z[k], u[k], s_stage[k], sd_stage[k], dt, Phi_z, Phi_u)
-        chain_projection(P, Z[k + 1], dep, ind, projection, Phi_z, Phi_u, Jz[k], Ju[k])
-    F[n] = _contact_force(P, Z[n], s_stage[n - 1, 2], sd_stage[n - 1, 2])
-    _contact_force_gradient(P, Z[n], s_stage[n - 1, 2], sd_stage[n - 1, 2], dF[n], dFs)
-    return STATUS_OK, n

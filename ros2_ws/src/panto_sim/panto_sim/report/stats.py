@@ -4,25 +4,20 @@ ROS-free.  For a force history F (one sample per integration step, k = 0..N):
 
 * mean mu, standard deviation lambda (population, ``ddof=0``), min, max, mu - 3 lambda,
   mu + 3 lambda, and the share of samples with F >= 0 (contact preload lost);
-* with an uncontrolled baseline u and a controlled run c, eq. (93):
-  mu_F = (mu_u - mu_c) / mu_u and lambda_F = (lambda_u - lambda_c) / lambda_u, in percent.
-
-With the paper's negative mean forces, eq. (93) taken literally gives mu_F < 0 when the
-controlled mean force is larger in magnitude; the paper's Table 2 lists the magnitude of the
-change (1.036 %), so :func:`compare` reports both the signed value and its magnitude.
+* with an uncontrolled baseline u and a controlled run c, eq. (93) in percent
+  (:mod:`panto_sim.report.paper`, which also holds the paper's Table 2 and states the sign
+  convention of mu_F).
 """
 
 from __future__ import annotations
 
 import os
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 
 import numpy as np
 
-#: The paper's Table 2: contact force statistics [N] and the eq. (93) changes [%].
-PAPER_TABLE2 = {'uncontrolled_mean': -29.570, 'uncontrolled_std': 15.602,
-                'controlled_mean': -29.876, 'controlled_std': 2.798,
-                'mu_F': 1.036, 'lambda_F': 82.064}
+from panto_sim.report.paper import PAPER_TABLE2, mean_change, std_reduction
+
 
 
 @dataclass
@@ -37,9 +32,6 @@ class ForceStats:
     lower_3sigma: float
     upper_3sigma: float
     share_nonnegative: float
-
-    def as_dict(self) -> dict:
-        return asdict(self)
 
 
 def force_stats(force) -> ForceStats:
@@ -56,10 +48,9 @@ def force_stats(force) -> ForceStats:
 
 
 def compare(baseline: ForceStats, controlled: ForceStats) -> dict:
-    """Eq. (93) in percent: mu_F (signed and magnitude) and lambda_F."""
-    mu_f = 100.0 * (baseline.mean - controlled.mean) / baseline.mean
-    lambda_f = 100.0 * (baseline.std - controlled.std) / baseline.std
-    return {'mu_F': mu_f, 'mu_F_magnitude': abs(mu_f), 'lambda_F': lambda_f}
+    """Eq. (93) in percent: mu_F and lambda_F (:mod:`panto_sim.report.paper`)."""
+    return {'mu_F': 100.0 * mean_change(baseline.mean, controlled.mean),
+            'lambda_F': 100.0 * std_reduction(baseline.std, controlled.std)}
 
 
 def format_stats(label: str, stats: ForceStats) -> list:
@@ -80,11 +71,10 @@ def format_comparison(baseline: ForceStats, controlled: ForceStats) -> list:
             ('uncontrolled std F [N]', baseline.std, paper['uncontrolled_std']),
             ('controlled mean F [N]', controlled.mean, paper['controlled_mean']),
             ('controlled std F [N]', controlled.std, paper['controlled_std']),
-            ('mu_F eq. (93) |.| [%]', change['mu_F_magnitude'], paper['mu_F']),
+            ('mu_F eq. (93) [%]', change['mu_F'], paper['mu_F']),
             ('lambda_F eq. (93) [%]', change['lambda_F'], paper['lambda_F'])]
     lines = [f'{"":26s}{"ours":>12s}{"paper":>12s}']
     lines += [f'{name:26s}{ours:12.3f}{theirs:12.3f}' for name, ours, theirs in rows]
-    lines.append(f'(mu_F of eq. (93) with the signed means: {change["mu_F"]:.3f} %)')
     return lines
 
 

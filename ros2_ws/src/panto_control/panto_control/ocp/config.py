@@ -1,0 +1,209 @@
+"""Configuration of the feedforward problem: weights, references, grid, optimizer settings.
+
+:class:`FeedforwardConfig` holds one validated problem set-up; :func:`load_config` reads it
+from ``panto_control/config/feedforward.yaml`` (sections ``problem``, ``cost``,
+``optimizer``). Defaults are the paper's eqs. (91)-(92). ROS-free.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass, field, fields
+
+import numpy as np
+
+from panto_sim.formats.feedforward import reference_feedforward_file
+from panto_sim.model.params import package_share
+
+from panto_control.ocp.cost import N_STATE, QUADRATURES, STATE_NAMES, QuadraticCost
+from panto_control.ocp.optimizer import OptimizerSettings, SettingsError
+
+
+class ConfigError(ValueError):
+    """A feedforward configuration value that breaks a rule; names the key and the rule."""
+
+
+@dataclass(frozen=True)
+class FeedforwardConfig:
+    """Weights, references, horizon and optimizer settings of the feedforward problem.
+
+    Defaults are the paper's eqs. (91)-(92) with T = 10 s, dt = 0.02 s, u^0 = 0, the
+    trapezoid quadrature and the projection on.
+    """
+
+    Q_T: tuple = (1e2,) * N_STATE
+    Q_z: tuple = (1e2,) * N_STATE
+    Q_u: float = 1e-2
+    Q_F: float = 1e2
+    z_ref: tuple = (0.0,) * N_STATE
+    u_ref: float = 0.0
+    F_ref: float = -30.0
+    horizon: float = 10.0
+    dt: float = 0.02
+    u_initial: float = 0.0
+    quadrature: str = 'trapezoid'
+    projection: bool = True
+    optimizer: OptimizerSettings = field(default_factory=OptimizerSettings)
+
+    def __post_init__(self):
+        for name in ('Q_T', 'Q_z', 'z_ref'):
+            object.__setattr__(self, name, _vector(name, getattr(self, name)))
+        for name in ('Q_u', 'Q_F', 'u_ref', 'F_ref', 'horizon', 'dt', 'u_initial'):
+            object.__setattr__(self, name, _scalar(name, getattr(self, name)))
+        for name in ('Q_T', 'Q_z'):
+            for i, value in enumerate(getattr(self, name)):
+                if value < 0.0:
+                    raise ConfigError(f'{name}[{i}] ({STATE_NAMES[i]}) = {value:g}: weights '
+                                      f'must be >= 0')
+        if not self.Q_u > 0.0:
+            raise ConfigError(f'Q_u = {self.Q_u:g}: must be > 0 (the control weight makes '
+                              f'the problem well posed)')
+        if self.Q_F < 0.0:
+            raise ConfigError(f'Q_F = {self.Q_F:g}: must be >= 0')
+        if not self.dt > 0.0:
+            raise ConfigError(f'dt = {self.dt:g} s: must be > 0')
+        if not self.horizon > 0.0:
+            raise ConfigError(f'horizon = {self.horizon:g} s: must be > 0')
+        steps = round(self.horizon / self.dt)
+        if steps < 1 or abs(steps * self.dt - self.horizon) > 1e-9 * self.horizon:
+            raise ConfigError(f'horizon = {self.horizon:g} s is not a whole number of steps '
+                              f'of dt = {self.dt:g} s')
+        if self.quadrature not in QUADRATURES:
+            raise ConfigError(f'quadrature = {self.quadrature!r}: must be one of '
+                              f'{", ".join(QUADRATURES)}')
+        if not isinstance(self.projection, bool):
+            raise ConfigError(f'projection = {self.projection!r}: expected true or false')
+        if not isinstance(self.optimizer, OptimizerSettings):
+            raise ConfigError('optimizer: expected an OptimizerSettings')
+
+    @property
+    def steps(self) -> int:
+        """N = T / dt."""
+        return int(round(self.horizon / self.dt))
+
+    def cost(self) -> QuadraticCost:
+        """The cost function object of eqs. (89)-(90)."""
+        return QuadraticCost(Q_T=np.array(self.Q_T), Q_z=np.array(self.Q_z), Q_u=self.Q_u,
+                             Q_F=self.Q_F, z_ref=np.array(self.z_ref), u_ref=self.u_ref,
+                             F_ref=self.F_ref, quadrature=self.quadrature)
+
+    def replace(self, **changes) -> 'FeedforwardConfig':
+        """A validated copy; ``None`` values are ignored; optimizer keys go to the settings."""
+        changes = {k: v for k, v in changes.items() if v is not None}
+        opt_names = {f.name for f in fields(OptimizerSettings)}
+        opt = {k: changes.pop(k) for k in list(changes) if k in opt_names}
+        values = {f.name: getattr(self, f.name) for f in fields(self)}
+        values.update(changes)
+        if opt:
+            try:
+                values['optimizer'] = self.optimizer.replace(**opt)
+            except SettingsError as exc:
+                raise ConfigError(f'optimizer.{exc}') from None
+        return FeedforwardConfig(**values)
+
+    def weights_dict(self) -> dict:
+        """Weights and references as plain lists/floats (for the file metadata)."""
+        return {'Q_T': list(self.Q_T), 'Q_z': list(self.Q_z), 'Q_u': self.Q_u,
+                'Q_F': self.Q_F, 'z_ref': list(self.z_ref), 'u_ref': self.u_ref,
+                'F_ref': self.F_ref, 'quadrature': self.quadrature,
+                'projection': self.projection}
+
+
+def _scalar(name, value) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ConfigError(f'{name} = {value!r}: expected a number')
+    value = float(value)
+    if not math.isfinite(value):
+        raise ConfigError(f'{name} = {value}: must be finite')
+    return value
+
+
+def _vector(name, value) -> tuple:
+    """A scalar (broadcast) or a list of N_STATE numbers, as a tuple of floats."""
+    if isinstance(value, np.ndarray):
+        value = value.tolist()
+    if isinstance(value, (int, float)) and not isinstance(value, bool):
+        value = [value] * N_STATE
+    if not isinstance(value, (list, tuple)) or len(value) != N_STATE:
+        raise ConfigError(f'{name} = {value!r}: expected a number or a list of {N_STATE} '
+                          f'numbers ({", ".join(STATE_NAMES)})')
+    return tuple(_scalar(f'{name}[{i}]', v) for i, v in enumerate(value))
+
+
+#: Keys of the YAML sections and the FeedforwardConfig fields they set.
+_SECTIONS = {
+    'problem': ('horizon', 'dt', 'u_initial', 'projection'),
+    'cost': ('Q_T', 'Q_z', 'Q_u', 'Q_F', 'z_ref', 'u_ref', 'F_ref', 'quadrature'),
+}
+
+
+def default_config_file() -> str:
+    """Path of ``panto_control/config/feedforward.yaml``."""
+    return os.path.join(package_share('panto_control'), 'config', 'feedforward.yaml')
+
+
+def default_reference_file() -> str:
+    """Path of the shipped reference feedforward ``config/feedforward_reference.csv``."""
+    return reference_feedforward_file()
+
+
+def load_config(path: str | None = None, **overrides) -> FeedforwardConfig:
+    """Read and validate a feedforward YAML file (default: the package's feedforward.yaml).
+
+    The file has the sections ``problem`` (horizon [s], dt [s], u_initial [N], projection),
+    ``cost`` (Q_T, Q_z, Q_u, Q_F, z_ref, u_ref, F_ref, quadrature) and ``optimizer``
+    (:class:`panto_control.ocp.optimizer.OptimizerSettings` fields); missing keys keep the
+    defaults, unknown keys are errors. ``overrides`` (flat names, ``None`` ignored) win.
+
+    Raises
+    ------
+    ConfigError
+        With the file name, the key and the broken rule.
+    """
+    import yaml
+
+    path = path or default_config_file()
+    if not os.path.isfile(path):
+        raise ConfigError(f'feedforward config {path!r} does not exist')
+    try:
+        with open(path, encoding='utf-8') as stream:
+            document = yaml.safe_load(stream)
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ConfigError(f'feedforward config {path!r} cannot be read: {exc}') from None
+    except yaml.YAMLError as exc:
+        text = str(exc).replace('\n', ' ')
+        raise ConfigError(f'feedforward config {path!r} is not valid YAML: {text}') from None
+    document = {} if document is None else document
+    if not isinstance(document, dict):
+        raise ConfigError(f'feedforward config {path!r}: expected a mapping with the sections '
+                          f'{", ".join(list(_SECTIONS) + ["optimizer"])}')
+    unknown = sorted(set(document) - set(_SECTIONS) - {'optimizer'})
+    if unknown:
+        raise ConfigError(f'feedforward config {path!r}: unknown section(s) '
+                          f'{", ".join(map(str, unknown))}; known: '
+                          f'{", ".join(list(_SECTIONS) + ["optimizer"])}')
+    values = {}
+    for section, keys in _SECTIONS.items():
+        entries = document.get(section) or {}
+        if not isinstance(entries, dict):
+            raise ConfigError(f'feedforward config {path!r}: section {section!r} must be a '
+                              f'mapping')
+        bad = sorted(set(entries) - set(keys))
+        if bad:
+            raise ConfigError(f'feedforward config {path!r}: unknown key(s) '
+                              f'{", ".join(f"{section}.{k}" for k in map(str, bad))}; known: '
+                              f'{", ".join(keys)}')
+        values.update(entries)
+    opt_entries = document.get('optimizer') or {}
+    if not isinstance(opt_entries, dict):
+        raise ConfigError(f'feedforward config {path!r}: section \'optimizer\' must be a '
+                          f'mapping')
+    try:
+        values['optimizer'] = OptimizerSettings.from_dict(opt_entries)
+        config = FeedforwardConfig(**values)
+        return config.replace(**overrides)
+    except SettingsError as exc:
+        raise ConfigError(f'feedforward config {path!r}: optimizer.{exc}') from None
+    except ConfigError as exc:
+        raise ConfigError(f'feedforward config {path!r}: {exc}') from None
