@@ -157,9 +157,13 @@ class CommandGate:
 
 @dataclass
 class RunStats:
-    """Counters and timing of a run, summarized for /diagnostics."""
+    """Counters and timing of a run, summarized for /diagnostics.
+
+    ``steps`` >= 0 keeps the lateness of every step (realtime runs) for its percentiles.
+    """
 
     dt: float
+    steps: int = -1
     steps_done: int = 0
     deadline_misses: int = 0
     max_lateness: float = 0.0
@@ -180,7 +184,26 @@ class RunStats:
         self.max_constraint_pos = max(self.max_constraint_pos, constraint_pos)
         self.max_constraint_vel = max(self.max_constraint_vel, constraint_vel)
 
+    def __post_init__(self):
+        import numpy as np
+
+        self.lateness = np.zeros(self.steps + 1) if self.steps >= 0 else None
+        self._late_count = 0
+
+    def lateness_percentiles(self) -> str:
+        """'lateness p50 a p99 b p99.9 c ms' over the recorded steps."""
+        import numpy as np
+
+        late = self.lateness[:self._late_count] * 1e3
+        if late.size == 0:
+            return 'no lateness recorded'
+        p50, p99, p999 = np.percentile(late, [50, 99, 99.9])
+        return f'lateness p50 {p50:.3f} p99 {p99:.3f} p99.9 {p999:.3f} ms'
+
     def record_lateness(self, lateness: float, tolerance: float) -> None:
+        if self.lateness is not None and self._late_count < self.lateness.size:
+            self.lateness[self._late_count] = lateness
+            self._late_count += 1
         self.max_lateness = max(self.max_lateness, lateness)
         self.last_lateness = lateness
         if lateness > tolerance:

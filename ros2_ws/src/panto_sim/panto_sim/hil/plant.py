@@ -18,13 +18,13 @@ a test double), so the policies are unit-tested without ROS.
 from __future__ import annotations
 
 import gc
-import os
 import time
 from typing import Protocol
 
 import numpy as np
 
 from panto_sim.hil.core import POLICY_HOLD, POLICY_STOP, CommandGate, RunStats, StepBuffer
+from panto_sim.hil.realtime import make_realtime
 from panto_sim.hil.settings import PlantSettings
 from panto_sim.model.integrator import Integrator, SimulationError
 
@@ -343,12 +343,12 @@ class Plant:
             self.io.spin_once(0.05)
 
     def set_realtime_priority(self) -> None:
-        try:
-            os.sched_setscheduler(0, os.SCHED_FIFO,
-                                  os.sched_param(self.settings.realtime_priority))
-            self.io.log('info', f'SCHED_FIFO priority {self.settings.realtime_priority}')
-        except (OSError, AttributeError) as exc:
-            self.io.log('warn', f'cannot set SCHED_FIFO priority: {exc}; normal scheduling')
+        problems = make_realtime(self.settings.realtime_priority)
+        if problems:
+            self.io.log('warn', f'realtime set-up incomplete: {"; ".join(problems)}')
+        else:
+            self.io.log('info', f'SCHED_FIFO priority {self.settings.realtime_priority} for '
+                                f'every thread, memory locked')
 
     def pace(self, deadline: float) -> None:
         """Realtime: process input callbacks until the wall-clock deadline."""
@@ -380,7 +380,7 @@ class Plant:
             self.spin_until(lambda: self.support.has(0) and (
                 not self.settings.expect_command or self.commands.has(0)),
                 self.settings.startup_timeout)
-        self.stats = RunStats(dt=self.dt)
+        self.stats = RunStats(dt=self.dt, steps=self.steps if realtime else -1)
         if realtime:                 # no collector pauses inside the paced loop
             gc.collect()
             gc.freeze()
@@ -402,8 +402,8 @@ class Plant:
         elapsed = time.perf_counter() - wall0
         st = self.stats
         timing = (f'; deadline misses {st.deadline_misses} (max lateness '
-                  f'{st.max_lateness * 1e3:.3f} ms, final {st.last_lateness * 1e3:.3f} ms)'
-                  if realtime else '')
+                  f'{st.max_lateness * 1e3:.3f} ms, final {st.last_lateness * 1e3:.3f} ms; '
+                  f'{st.lateness_percentiles()})' if realtime else '')
         return self._finish(self.steps, 0, None, None, 'info', (
             f'run complete: {self.steps} steps in {elapsed:.3f} s wall (real-time factor '
             f'{self.steps * self.dt / elapsed:.3f}){timing}; max constraint violation '
