@@ -69,7 +69,8 @@ class StepBuffer:
     """Values keyed by integration step, bounded to ``capacity`` entries.
 
     ``put`` ignores (and counts) values for steps already consumed ("stale"), and replaces a
-    duplicate for a pending step (the newest wins, counted as ``duplicates``).
+    duplicate for a pending step (the newest wins; the plant loop treats two different
+    values for one step as cross-talk).
     """
 
     def __init__(self, capacity: int = 100_000):
@@ -78,20 +79,15 @@ class StepBuffer:
         self.consumed_upto = -1       # steps <= this were used or given up
         self.received = 0
         self.stale = 0
-        self.duplicates = 0
         self.latest_step = -1         # largest step received
-        self.latest_value = None
 
     def put(self, step: int, value) -> bool:
         self.received += 1
         if step <= self.consumed_upto:
             self.stale += 1
             return False
-        if step in self.items:
-            self.duplicates += 1
         self.items[step] = value
-        if step >= self.latest_step:
-            self.latest_step, self.latest_value = step, value
+        self.latest_step = max(self.latest_step, step)
         if len(self.items) > self.capacity:
             del self.items[min(self.items)]
         return True

@@ -113,7 +113,9 @@ class PantographParameters:
             raise ParameterError(
                 f'duration = {self.duration:g} s is not a whole number of steps of dt = '
                 f'{self.dt:g} s')
-        residual = np.linalg.norm(loop_residual(self, self.q0))
+        from panto_sim.model.reference import loop_closure
+
+        residual = np.linalg.norm(loop_closure(self, self.q0))
         if residual > LOOP_CLOSURE_TOLERANCE:
             raise ParameterError(
                 f'initial angles theta1_0={self.theta1_0}, theta2_0={self.theta2_0}, '
@@ -182,15 +184,6 @@ class PantographParameters:
                     f'{source}: parameter {name!r} = {value} is an integer; write it as a '
                     f'floating-point number ({value}.0) so ROS 2 accepts the same file')
         return cls(**{k: v for k, v in values.items() if k in known})
-
-
-def loop_residual(p: PantographParameters, q) -> np.ndarray:
-    """Closed-loop constraint f(q) of eq. (64) [m], shape (2,)."""
-    th1, th2, th3 = q[0], q[1], q[2]
-    return np.array([
-        2 * p.L1 * math.cos(th1) + 2 * p.L2 * math.cos(th2) + 2 * p.L3 * math.cos(th3) - p.H1,
-        2 * p.L1 * math.sin(th1) + 2 * p.L2 * math.sin(th2) + 2 * p.L3 * math.sin(th3) - p.H2,
-    ])
 
 
 def package_share(package: str = 'panto_sim') -> str:

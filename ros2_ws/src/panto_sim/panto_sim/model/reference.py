@@ -72,6 +72,12 @@ class _Chain:
         return acc
 
 
+def loop_closure(p, q) -> np.ndarray:
+    """Closed-loop constraint f(q) of eq. (64) [m], shape (2,): the chain O-B-C-A closes."""
+    return (2 * p.L1 * unit(q[THETA1]) + 2 * p.L2 * unit(q[THETA2])
+            + 2 * p.L3 * unit(q[THETA3]) - np.array([p.H1, p.H2]))
+
+
 class PantographModel:
     """Mass matrix, forces, constraints and Udwadia-Kalaba dynamics of the pantograph.
 
@@ -184,9 +190,7 @@ class PantographModel:
     # ------------------------------------------------------------------ constraints
     def constraint(self, q) -> np.ndarray:
         """Loop closure f(q) of eq. (64) [m]; shape (2,)."""
-        p = self.p
-        return (2 * p.L1 * unit(q[THETA1]) + 2 * p.L2 * unit(q[THETA2])
-                + 2 * p.L3 * unit(q[THETA3]) - np.array([p.H1, p.H2]))
+        return loop_closure(self.p, q)
 
     def constraint_jacobian(self, q) -> np.ndarray:
         """A = df/dq of eq. (67); shape (2, 4)."""
