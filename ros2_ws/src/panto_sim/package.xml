@@ -25,7 +25,8 @@
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-zstandard</exec_depend>
   <!-- Not rosdep keys: numba, mcap, mcap-ros2-support, rerun-sdk (pip, requirements/lock.txt).
-       panto_control (optional CLI commands) depends on this package, not the reverse. -->
+       Packages that build on this one add commands, controllers and node settings through
+       the entry-point groups panto.commands, panto.controllers, panto.node_settings. -->
 
   <test_depend>python3-pytest</test_depend>
 

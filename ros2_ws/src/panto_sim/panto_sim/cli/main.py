@@ -2,7 +2,7 @@
 
 The commands are found through the entry-point group :data:`GROUP`: each package names its
 command modules in its ``setup.py``, so panto_sim knows nothing of the commands that
-panto_control adds. A command module defines
+the packages built on it add. A command module defines
 
 * ``NAME``, ``HELP`` and optionally ``ORDER`` (position in ``panto --help``, default 100);
 * ``register(subparsers)``: adds its parser and ``set_defaults(func=run)``;

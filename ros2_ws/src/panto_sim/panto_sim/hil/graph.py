@@ -4,8 +4,8 @@ One description used by ``panto run`` (:mod:`panto_sim.hil.orchestrate`, process
 ``launch/hil.launch.py`` (launch_ros ``Node`` actions).  ROS-free.
 
 Controllers come from the entry-point group :data:`CONTROLLER_GROUP`: a package registers a
-:class:`ControllerSpec` per controller (panto_control registers ``feedforward`` and ``pid``),
-so panto_sim names none of them.  Built in: ``none`` (no controller) and ``external`` (the
+:class:`ControllerSpec` per controller (the control package registers ``feedforward``,
+``pid``, ...), so this package names none of them.  Built in: ``none`` (no controller) and ``external`` (the
 user's controller, started by the user).
 """
 
