@@ -26,10 +26,14 @@ class ConfigError(ValueError):
 
 @dataclass(frozen=True)
 class FeedforwardConfig:
-    """Weights, references, horizon and optimizer settings of the feedforward problem.
+    """Weights, references, grids and optimizer settings of the feedforward problem.
 
-    Defaults are the paper's eqs. (91)-(92) with T = 10 s, dt = 0.02 s, u^0 = 0, the
-    trapezoid quadrature and the projection on.
+    Two time steps: ``control_dt`` [s], over which u is held (the feedforward file's grid),
+    and the integration step ``dt`` = control_dt / n [s] (n = :attr:`substeps`, an integer
+    >= 1) on which the state is integrated and the running cost is evaluated. Defaults (the
+    dataclass) are the paper's problem: eqs. (91)-(92), T = 10 s, dt = control_dt = 0.02 s,
+    u^0 = 0, the trapezoid quadrature and the projection on; the shipped
+    ``config/feedforward.yaml`` sets the multirate default (docs/feedforward.md).
     """
 
     Q_T: tuple = (1e2,) * N_STATE
@@ -41,6 +45,7 @@ class FeedforwardConfig:
     F_ref: float = -30.0
     horizon: float = 10.0
     dt: float = 0.02
+    control_dt: float = 0.02
     u_initial: float = 0.0
     quadrature: str = 'trapezoid'
     projection: bool = True
@@ -49,7 +54,8 @@ class FeedforwardConfig:
     def __post_init__(self):
         for name in ('Q_T', 'Q_z', 'z_ref'):
             object.__setattr__(self, name, _vector(name, getattr(self, name)))
-        for name in ('Q_u', 'Q_F', 'u_ref', 'F_ref', 'horizon', 'dt', 'u_initial'):
+        for name in ('Q_u', 'Q_F', 'u_ref', 'F_ref', 'horizon', 'dt', 'control_dt',
+                     'u_initial'):
             object.__setattr__(self, name, _scalar(name, getattr(self, name)))
         for name in ('Q_T', 'Q_z'):
             for i, value in enumerate(getattr(self, name)):
@@ -61,14 +67,7 @@ class FeedforwardConfig:
                               f'the problem well posed)')
         if self.Q_F < 0.0:
             raise ConfigError(f'Q_F = {self.Q_F:g}: must be >= 0')
-        if not self.dt > 0.0:
-            raise ConfigError(f'dt = {self.dt:g} s: must be > 0')
-        if not self.horizon > 0.0:
-            raise ConfigError(f'horizon = {self.horizon:g} s: must be > 0')
-        steps = round(self.horizon / self.dt)
-        if steps < 1 or abs(steps * self.dt - self.horizon) > 1e-9 * self.horizon:
-            raise ConfigError(f'horizon = {self.horizon:g} s is not a whole number of steps '
-                              f'of dt = {self.dt:g} s')
+        self._check_grids()
         if self.quadrature not in QUADRATURES:
             raise ConfigError(f'quadrature = {self.quadrature!r}: must be one of '
                               f'{", ".join(QUADRATURES)}')
@@ -77,10 +76,35 @@ class FeedforwardConfig:
         if not isinstance(self.optimizer, OptimizerSettings):
             raise ConfigError('optimizer: expected an OptimizerSettings')
 
+    def _check_grids(self):
+        """horizon = N control_dt, control_dt = n dt (N, n >= 1 integers); dt := control_dt / n."""
+        for name in ('dt', 'control_dt', 'horizon'):
+            if not getattr(self, name) > 0.0:
+                raise ConfigError(f'{name} = {getattr(self, name):g} s: must be > 0')
+        n = round(self.control_dt / self.dt)
+        if n < 1 or abs(n * self.dt - self.control_dt) > 1e-9 * self.control_dt:
+            raise ConfigError(f'control_dt = {self.control_dt:g} s is not a whole number of '
+                              f'integration steps of dt = {self.dt:g} s')
+        object.__setattr__(self, 'dt', self.control_dt / n)
+        steps = round(self.horizon / self.control_dt)
+        if steps < 1 or abs(steps * self.control_dt - self.horizon) > 1e-9 * self.horizon:
+            raise ConfigError(f'horizon = {self.horizon:g} s is not a whole number of steps '
+                              f'of control_dt = {self.control_dt:g} s')
+
     @property
     def steps(self) -> int:
-        """N = T / dt."""
-        return int(round(self.horizon / self.dt))
+        """N = T / control_dt, the number of control values."""
+        return int(round(self.horizon / self.control_dt))
+
+    @property
+    def substeps(self) -> int:
+        """n = control_dt / dt, integration steps per control interval."""
+        return int(round(self.control_dt / self.dt))
+
+    @property
+    def integration_steps(self) -> int:
+        """M = N n = T / dt."""
+        return self.steps * self.substeps
 
     def cost(self) -> QuadraticCost:
         """The cost function object of eqs. (89)-(90)."""
@@ -133,14 +157,22 @@ def _vector(name, value) -> tuple:
 
 #: Keys of the YAML sections and the FeedforwardConfig fields they set.
 _SECTIONS = {
-    'problem': ('horizon', 'dt', 'u_initial', 'projection'),
+    'problem': ('horizon', 'control_dt', 'dt', 'u_initial', 'projection'),
     'cost': ('Q_T', 'Q_z', 'Q_u', 'Q_F', 'z_ref', 'u_ref', 'F_ref', 'quadrature'),
 }
 
 
-def default_config_file() -> str:
-    """Path of ``panto_control/config/feedforward.yaml``."""
-    return os.path.join(package_share('panto_control'), 'config', 'feedforward.yaml')
+#: Named problem set-ups shipped as ``config/feedforward_<name>.yaml``: ``paper`` is the
+#: paper's grid (dt = control_dt = 0.02 s, the problem with J* = 3821.87).
+PRESETS = ('paper',)
+
+
+def default_config_file(preset: str | None = None) -> str:
+    """Path of ``panto_control/config/feedforward.yaml`` (or ``feedforward_<preset>.yaml``)."""
+    if preset is not None and preset not in PRESETS:
+        raise ConfigError(f'preset {preset!r}: unknown; known: {", ".join(PRESETS)}')
+    name = 'feedforward.yaml' if preset is None else f'feedforward_{preset}.yaml'
+    return os.path.join(package_share('panto_control'), 'config', name)
 
 
 def default_reference_file() -> str:
@@ -148,22 +180,10 @@ def default_reference_file() -> str:
     return reference_feedforward_file()
 
 
-def load_config(path: str | None = None, **overrides) -> FeedforwardConfig:
-    """Read and validate a feedforward YAML file (default: the package's feedforward.yaml).
-
-    The file has the sections ``problem`` (horizon [s], dt [s], u_initial [N], projection),
-    ``cost`` (Q_T, Q_z, Q_u, Q_F, z_ref, u_ref, F_ref, quadrature) and ``optimizer``
-    (:class:`panto_control.ocp.optimizer.OptimizerSettings` fields); missing keys keep the
-    defaults, unknown keys are errors. ``overrides`` (flat names, ``None`` ignored) win.
-
-    Raises
-    ------
-    ConfigError
-        With the file name, the key and the broken rule.
-    """
+def _read_document(path: str) -> dict:
+    """The YAML mapping of a feedforward config file (ConfigError naming the problem)."""
     import yaml
 
-    path = path or default_config_file()
     if not os.path.isfile(path):
         raise ConfigError(f'feedforward config {path!r} does not exist')
     try:
@@ -175,32 +195,52 @@ def load_config(path: str | None = None, **overrides) -> FeedforwardConfig:
         text = str(exc).replace('\n', ' ')
         raise ConfigError(f'feedforward config {path!r} is not valid YAML: {text}') from None
     document = {} if document is None else document
+    known = list(_SECTIONS) + ['optimizer']
     if not isinstance(document, dict):
         raise ConfigError(f'feedforward config {path!r}: expected a mapping with the sections '
-                          f'{", ".join(list(_SECTIONS) + ["optimizer"])}')
-    unknown = sorted(set(document) - set(_SECTIONS) - {'optimizer'})
+                          f'{", ".join(known)}')
+    unknown = sorted(set(document) - set(known))
     if unknown:
         raise ConfigError(f'feedforward config {path!r}: unknown section(s) '
-                          f'{", ".join(map(str, unknown))}; known: '
-                          f'{", ".join(list(_SECTIONS) + ["optimizer"])}')
+                          f'{", ".join(map(str, unknown))}; known: {", ".join(known)}')
+    for section in known:
+        if not isinstance(document.get(section) or {}, dict):
+            raise ConfigError(f'feedforward config {path!r}: section {section!r} must be a '
+                              f'mapping')
+    return document
+
+
+def load_config(path: str | None = None, preset: str | None = None,
+                **overrides) -> FeedforwardConfig:
+    """Read and validate a feedforward YAML file (default: the package's feedforward.yaml).
+
+    The file has the sections ``problem`` (horizon [s], control_dt [s], dt [s], u_initial
+    [N], projection), ``cost`` (Q_T, Q_z, Q_u, Q_F, z_ref, u_ref, F_ref, quadrature) and
+    ``optimizer`` (:class:`panto_control.ocp.optimizer.OptimizerSettings` fields); missing
+    keys keep the defaults, unknown keys are errors. ``preset`` (one of :data:`PRESETS`)
+    reads the shipped ``feedforward_<preset>.yaml`` instead. ``overrides`` (flat names,
+    ``None`` ignored) win.
+
+    Raises
+    ------
+    ConfigError
+        With the file name, the key and the broken rule.
+    """
+    if path and preset:
+        raise ConfigError('give a config file or a preset, not both')
+    path = path or default_config_file(preset)
+    document = _read_document(path)
     values = {}
     for section, keys in _SECTIONS.items():
         entries = document.get(section) or {}
-        if not isinstance(entries, dict):
-            raise ConfigError(f'feedforward config {path!r}: section {section!r} must be a '
-                              f'mapping')
         bad = sorted(set(entries) - set(keys))
         if bad:
             raise ConfigError(f'feedforward config {path!r}: unknown key(s) '
                               f'{", ".join(f"{section}.{k}" for k in map(str, bad))}; known: '
                               f'{", ".join(keys)}')
         values.update(entries)
-    opt_entries = document.get('optimizer') or {}
-    if not isinstance(opt_entries, dict):
-        raise ConfigError(f'feedforward config {path!r}: section \'optimizer\' must be a '
-                          f'mapping')
     try:
-        values['optimizer'] = OptimizerSettings.from_dict(opt_entries)
+        values['optimizer'] = OptimizerSettings.from_dict(document.get('optimizer') or {})
         config = FeedforwardConfig(**values)
         return config.replace(**overrides)
     except SettingsError as exc:

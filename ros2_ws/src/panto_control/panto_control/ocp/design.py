@@ -6,9 +6,10 @@ Glue used by ``scripts/panto optimize``, ``scripts/bench_optimize`` and the test
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
+from panto_sim.report.continuous import CONTINUOUS_DT, continuous_record
 from panto_sim.report.paper import mean_change, std_reduction
 
 from panto_control.ocp.config import FeedforwardConfig
@@ -28,25 +29,63 @@ class Design:
     problem : PantographOCP
     result : OptimizationResult
     initial : dict
-        :meth:`PantographOCP.evaluate` at u^0 (cost parts, F_mean, F_std [N]).
+        :meth:`PantographOCP.evaluate` at u^0 (cost parts, controllable part, F_mean, F_std
+        [N] on the problem's integration grid).
     final : dict
         The same at u*.
+    continuous : dict
+        Contact force on the continuous record (:mod:`panto_sim.report.continuous`):
+        ``grid`` (phrase), ``dt`` [s], ``uncontrolled`` and ``controlled``
+        (:class:`panto_sim.report.stats.ForceStats` of u = 0 and of u*).
     """
 
     problem: PantographOCP
     result: OptimizationResult
     initial: dict
     final: dict
+    continuous: dict = field(default_factory=dict)
 
     @property
     def std_reduction(self) -> float:
-        """lambda_F of eq. (93) (:mod:`panto_sim.report.paper`); u^0 = 0 is the uncontrolled run."""
+        """lambda_F of eq. (93) on the problem's grid (u^0 = 0: the uncontrolled run)."""
         return std_reduction(self.initial['F_std'], self.final['F_std'])
 
     @property
     def mean_change(self) -> float:
-        """mu_F of eq. (93) (:mod:`panto_sim.report.paper`, whose sign convention it uses)."""
+        """mu_F of eq. (93) on the problem's grid (:mod:`panto_sim.report.paper`)."""
         return mean_change(self.initial['F_mean'], self.final['F_mean'])
+
+    @property
+    def continuous_std_reduction(self) -> float:
+        """lambda_F of eq. (93) on the continuous record (the figure that counts)."""
+        c = self.continuous
+        return std_reduction(c['uncontrolled'].std, c['controlled'].std)
+
+    @property
+    def continuous_mean_change(self) -> float:
+        """mu_F of eq. (93) on the continuous record."""
+        c = self.continuous
+        return mean_change(c['uncontrolled'].mean, c['controlled'].mean)
+
+
+def continuous_figures(problem: PantographOCP, u) -> dict:
+    """Contact-force statistics of u = 0 and of u on the continuous record (<= 2 ms).
+
+    The problem's own integration-step record if its dt <= 2 ms, else a re-simulation of the
+    held u (:func:`panto_sim.report.continuous.continuous_record`). Default problems only:
+    the support of eq. (1) and the parameter set's initial state.
+    """
+    records = {}
+    for name, values in (('uncontrolled', np.zeros(problem.N)), ('controlled', u)):
+        if problem.dt <= CONTINUOUS_DT * (1 + 1e-9):          # the problem's own record
+            records[name] = continuous_record(problem.params, problem.hold(values),
+                                              problem.dt,
+                                              recorded_force=problem.simulate(values)[1])
+        else:                                                 # re-simulation at <= 2 ms
+            records[name] = continuous_record(problem.params, values, problem.control_dt)
+    figures = {name: record.stats for name, record in records.items()}
+    figures.update(grid=records['controlled'].grid, dt=records['controlled'].dt)
+    return figures
 
 
 def optimize_feedforward(params, config: FeedforwardConfig, progress=False,
@@ -55,7 +94,7 @@ def optimize_feedforward(params, config: FeedforwardConfig, progress=False,
 
     Parameters
     ----------
-    params : panto_sim.params.PantographParameters
+    params : panto_sim.model.params.PantographParameters
     config : FeedforwardConfig
     progress : bool or None
         tqdm progress bar (None: on a terminal only).
@@ -71,7 +110,8 @@ def optimize_feedforward(params, config: FeedforwardConfig, progress=False,
     initial = problem.evaluate(u0)
     result = minimize(problem, u0, config.optimizer, progress=progress)
     final = problem.evaluate(result.u)
-    return Design(problem=problem, result=result, initial=initial, final=final)
+    return Design(problem=problem, result=result, initial=initial, final=final,
+                  continuous=continuous_figures(problem, result.u))
 
 
 def history_path(feedforward_path: str) -> str:
@@ -84,16 +124,22 @@ def feedforward_metadata(design: Design, params_source: str, config_source: str,
                          history_file: str | None) -> dict:
     """JSON metadata of the feedforward file (machine independent: no times, no paths)."""
     res, cfg = design.result, design.problem.config
+    cont = design.continuous
     return {
         'generator': 'panto optimize (panto_control adjoint nonlinear CG)',
         'parameters_digest': design.problem.params.digest(),
         'parameters_file': os.path.basename(params_source),
         'config_file': os.path.basename(config_source),
         'horizon': cfg.horizon,
+        'control_dt': cfg.control_dt,
+        'integration_dt': cfg.dt,
+        'substeps': cfg.substeps,
         'weights': cfg.weights_dict(),
         'optimizer': cfg.optimizer.to_dict(),
         'initial_cost': design.initial['J'],
         'final_cost': res.cost,
+        'initial_controllable_cost': design.initial['controllable'],
+        'final_controllable_cost': design.final['controllable'],
         'iterations': res.iterations,
         'converged': res.converged,
         'stop_reason': res.message,
@@ -101,12 +147,20 @@ def feedforward_metadata(design: Design, params_source: str, config_source: str,
         'initial_gradient_norm': res.history[0]['grad_norm'],
         'cost_history_length': len(res.history),
         'history_file': os.path.basename(history_file) if history_file else None,
+        'contact_force_grid': f'integration grid of the problem, dt = {cfg.dt:g} s',
         'contact_force_uncontrolled': {'mean': design.initial['F_mean'],
                                        'std': design.initial['F_std']},
         'contact_force_controlled': {'mean': design.final['F_mean'],
                                      'std': design.final['F_std']},
         'std_reduction': design.std_reduction,
         'mean_change': design.mean_change,
+        'contact_force_continuous': {
+            'grid': cont['grid'], 'dt': cont['dt'],
+            'uncontrolled': {'mean': cont['uncontrolled'].mean,
+                             'std': cont['uncontrolled'].std},
+            'controlled': {'mean': cont['controlled'].mean, 'std': cont['controlled'].std},
+            'std_reduction': design.continuous_std_reduction,
+            'mean_change': design.continuous_mean_change},
     }
 
 
@@ -119,7 +173,7 @@ def write_design(design: Design, path: str, params_source: str, config_source: s
     hist = history_path(path)
     design.result.write_history(hist)
     meta = feedforward_metadata(design, params_source, config_source, hist)
-    Feedforward(dt=design.problem.dt, u=np.asarray(design.result.u, dtype=float),
+    Feedforward(dt=design.problem.control_dt, u=np.asarray(design.result.u, dtype=float),
                 metadata=meta).write(path)
     return path, hist
 

@@ -1,23 +1,26 @@
-"""The feedforward file: an offline control history u(t) on the integration grid.
+"""The feedforward file: an offline control history u(t) on its control grid.
 
 Written by ``scripts/panto optimize``, applied by ``scripts/panto simulate --feedforward`` and
 by the ``panto_control feedforward`` node. Format (UTF-8 text)::
 
-    # panto-feedforward {"format": 1, "dt": 0.02, "steps": 500, ...JSON metadata...}
+    # panto-feedforward {"format": 1, "control_dt": 0.02, "dt": 0.02, "steps": 500, ...}
     t,u
     0,12.5
     0.02,13.1
     ...
 
-One row per step k = 0..N-1: t_k = k dt [s] and the actuator force u_k [N] held over
-[t_k, t_k + dt) (zero-order hold). The JSON line is optional for hand-written files; the
-grid is then inferred from the rows and must be uniform.
+One row per control interval k = 0..N-1: t_k = k control_dt [s] and the actuator force u_k
+[N] held over [t_k, t_k + control_dt) (zero-order hold). ``control_dt`` (and, for readers of
+the first files, ``dt``) is the control grid. A run at the simulation step dt applies it if
+control_dt = n dt with an integer n >= 1: every u_k is held over the n simulator steps of
+its interval (:meth:`Feedforward.held`); otherwise the file is refused
+(:meth:`Feedforward.check_fits`). The JSON line is optional for hand-written files; the grid
+is then inferred from the rows and must be uniform.
 """
 
 from __future__ import annotations
 
 import json
-import math
 import os
 from dataclasses import dataclass, field
 
@@ -42,11 +45,20 @@ class FeedforwardFileError(ValueError):
 
 @dataclass
 class Feedforward:
-    """A control history on a uniform grid: u[k] applies over [k dt, (k+1) dt)."""
+    """A control history on a uniform control grid: u[k] applies over [k dt, (k+1) dt).
+
+    ``dt`` is the control step (``control_dt`` in the file); :meth:`held` gives u on a finer
+    simulation grid.
+    """
 
     dt: float
     u: np.ndarray
     metadata: dict = field(default_factory=dict)
+
+    @property
+    def control_dt(self) -> float:
+        """The control step [s] (the rows' spacing; the same as ``dt``)."""
+        return self.dt
 
     @property
     def steps(self) -> int:
@@ -62,28 +74,42 @@ class Feedforward:
         return self.dt * np.arange(self.steps)
 
     def value_at_step(self, k: int) -> float:
-        """u for the step k (zero-order hold); IndexError past the horizon."""
+        """u of control interval k (zero-order hold); IndexError past the horizon."""
         if not 0 <= k < self.steps:
             raise IndexError(f'step {k} outside the feedforward horizon of {self.steps} steps')
         return float(self.u[k])
 
-    def value_at(self, t: float) -> float:
-        """u(t) by zero-order hold on the grid (t on the grid selects its own step)."""
-        return self.value_at_step(int(math.floor(t / self.dt + 1e-6)))
+    def substeps(self, dt: float) -> int:
+        """n = control_dt / dt, simulation steps per control interval (FeedforwardFileError
+        unless a whole number >= 1)."""
+        n = round(self.dt / dt)
+        if n < 1 or abs(n * dt - self.dt) > GRID_RTOL * max(dt, self.dt):
+            raise FeedforwardFileError(
+                f'feedforward control_dt = {self.dt:g} s is not a whole number of simulation '
+                f'steps dt = {dt:g} s')
+        return int(n)
 
     def check_fits(self, dt: float, duration: float) -> None:
-        """Raise FeedforwardFileError unless the grid equals dt and covers the duration."""
-        if abs(self.dt - dt) > GRID_RTOL * max(dt, self.dt):
-            raise FeedforwardFileError(
-                f'feedforward dt = {self.dt:g} s does not match the simulation dt = {dt:g} s')
+        """Raise FeedforwardFileError unless control_dt = n dt (n >= 1 integer) and the file
+        covers the duration."""
+        n = self.substeps(dt)
         needed = int(round(duration / dt))
-        if self.steps < needed:
+        if self.steps * n < needed:
             raise FeedforwardFileError(
-                f'feedforward covers {self.horizon:g} s ({self.steps} steps), the run needs '
-                f'{duration:g} s ({needed} steps)')
+                f'feedforward covers {self.horizon:g} s ({self.steps} steps of {self.dt:g} s), '
+                f'the run needs {duration:g} s ({needed} steps of {dt:g} s)')
+
+    def held(self, dt: float, steps: int) -> np.ndarray:
+        """u for each of ``steps`` simulation steps of dt: u_k held over its n steps, (steps,)."""
+        n = self.substeps(dt)
+        if self.steps * n < steps:
+            raise FeedforwardFileError(
+                f'feedforward covers {self.steps * n} steps of {dt:g} s, {steps} needed')
+        return np.repeat(self.u, n)[:steps]
 
     def write(self, path: str) -> None:
-        meta = dict(self.metadata, format=FORMAT_VERSION, dt=self.dt, steps=self.steps)
+        meta = dict(self.metadata, format=FORMAT_VERSION, dt=self.dt, control_dt=self.dt,
+                    steps=self.steps)
         with open(path, 'w', encoding='utf-8') as stream:
             stream.write(MAGIC + json.dumps(meta, sort_keys=True) + '\n')
             stream.write('t,u\n')
@@ -131,6 +157,16 @@ def read_feedforward(path: str) -> Feedforward:
         raise FeedforwardFileError(f'{path}: non-finite value in data row {bad + 1}')
     if abs(t[0]) > 1e-12:
         raise FeedforwardFileError(f'{path}: the first row must be at t = 0, found {t[0]:g}')
+    dt = _grid(path, t, metadata)
+    if 'steps' in metadata and int(metadata['steps']) != len(u):
+        raise FeedforwardFileError(
+            f'{path}: metadata says {metadata["steps"]} steps, file has {len(u)} rows '
+            f'(truncated?)')
+    return Feedforward(dt=dt, u=u.copy(), metadata=metadata)
+
+
+def _grid(path: str, t, metadata: dict) -> float:
+    """The control step of the rows t (uniform), checked against the metadata [s]."""
     if len(t) > 1:
         steps = np.diff(t)
         if np.any(steps <= 0):
@@ -140,17 +176,14 @@ def read_feedforward(path: str) -> Feedforward:
         dt = float(steps.mean())
         if np.max(np.abs(steps - dt)) > 1e-6 * dt:
             raise FeedforwardFileError(f'{path}: the time grid is not uniform')
-    elif 'dt' in metadata:
-        dt = float(metadata['dt'])
+    elif 'control_dt' in metadata or 'dt' in metadata:
+        dt = float(metadata.get('control_dt', metadata.get('dt')))
     else:
         raise FeedforwardFileError(f'{path}: one row and no dt in the metadata')
-    if 'dt' in metadata:
-        if abs(float(metadata['dt']) - dt) > 1e-6 * dt:
-            raise FeedforwardFileError(
-                f'{path}: metadata dt = {metadata["dt"]} s but the rows are {dt:g} s apart')
-        dt = float(metadata['dt'])
-    if 'steps' in metadata and int(metadata['steps']) != len(u):
-        raise FeedforwardFileError(
-            f'{path}: metadata says {metadata["steps"]} steps, file has {len(u)} rows '
-            f'(truncated?)')
-    return Feedforward(dt=dt, u=u.copy(), metadata=metadata)
+    for key in ('dt', 'control_dt'):
+        if key in metadata:
+            if abs(float(metadata[key]) - dt) > 1e-6 * dt:
+                raise FeedforwardFileError(f'{path}: metadata {key} = {metadata[key]} s but '
+                                           f'the rows are {dt:g} s apart')
+            dt = float(metadata[key])
+    return dt
