@@ -21,10 +21,16 @@ from panto_sim.model.params import load_parameters
 from linear_ocp import LinearOCP
 
 #: Independent multiple-shooting IPOPT optimum (same RK4 at dt = 0.02 s, no projection, left
-#: rectangle rule on the running cost - the transcription it reproduces, see ocp.py).
+#: rectangle rule on the running cost - the transcription it reproduces, docs/feedforward.md).
 J_IPOPT = 3927.0
-#: Optimum of the default (projected, trapezoid) problem at dt = 0.02 s, T = 10 s.
-J_DEFAULT = 3821.8666
+#: Optimum of the paper-grid (projected, trapezoid) problem at dt = 0.02 s, T = 10 s (the
+#: ``paper`` preset; an independent CasADi + IPOPT solve gives 3821.8667).
+J_PAPER = 3821.8666
+#: Optimum of the default multirate problem (control_dt = 0.02 s, dt = 0.005 s, T = 10 s).
+J_DEFAULT = 3991.8983
+#: Continuous-record std of the contact force at the multirate optimum measured by an
+#: independent IPOPT solve of the multirate problem (u at 50 Hz, cost on every substep) [N].
+STD_MULTIRATE_IPOPT = 0.634
 
 
 @pytest.fixture(scope='module')
@@ -308,12 +314,16 @@ def test_config_validation(tmp_path, text, fragment):
 
 
 def test_default_config_is_the_paper():
-    cfg = load_config()
+    cfg = load_config(preset='paper')
     assert cfg.Q_T == (100.0,) * 8 and cfg.Q_z == (100.0,) * 8
     assert (cfg.Q_u, cfg.Q_F, cfg.F_ref, cfg.u_ref) == (0.01, 100.0, -30.0, 0.0)
     assert cfg.z_ref == (0.0,) * 8
     assert (cfg.horizon, cfg.dt, cfg.steps, cfg.u_initial) == (10.0, 0.02, 500, 0.0)
     assert cfg.quadrature == 'trapezoid' and cfg.projection
+    # the shipped default: the same problem, u at 50 Hz, cost on every 5 ms step
+    default = load_config()
+    assert default.replace(dt=0.02) == cfg
+    assert (default.control_dt, default.dt, default.substeps) == (0.02, 0.005, 4)
 
 
 # ---------------------------------------------------------------------------- CLI
@@ -352,8 +362,8 @@ def test_cli_optimize_and_compare(tmp_path, capsys):
 # ---------------------------------------------------------------------------- reference
 @pytest.mark.slow
 def test_reference_result_meets_targets(params):
-    """dt = 0.02 s, T = 10 s, the paper's weights; see ocp.py for the discretization."""
-    design = optimize_feedforward(params, load_config())
+    """dt = 0.02 s, T = 10 s, the paper's weights (preset paper); docs/feedforward.md."""
+    design = optimize_feedforward(params, load_config(preset='paper'))
     res = design.result
     assert res.converged, res.message
     assert np.all(np.diff(res.cost_history()) <= 0.0)
@@ -361,7 +371,7 @@ def test_reference_result_meets_targets(params):
     # its own optimum J* = 3821.8666 (a tight solve, gtol 1e-9, which stops on the round-off
     # floor at |G| ~ 1e-4, agrees to 1e-7).
     assert res.cost <= J_IPOPT * 1.005
-    assert res.cost == pytest.approx(J_DEFAULT, rel=1e-6)
+    assert res.cost == pytest.approx(J_PAPER, rel=1e-6)
     assert design.std_reduction >= 0.99
     assert design.mean_change > 0.0                    # mean moves toward F~ = -30 N
 
@@ -373,7 +383,7 @@ def test_reference_has_no_end_artifact(params):
     With the left rule F_N was free: F_N = -45.6 N, std 0.707 N vs 0.098 N without the last
     node. F_0 is fixed by z0 (no control acts on it), so it is left out of the maximum.
     """
-    design = optimize_feedforward(params, load_config())
+    design = optimize_feedforward(params, load_config(preset='paper'))
     _, F = design.problem.simulate(design.result.u)
     deviation = np.abs(F - design.problem.config.F_ref)
     assert deviation[-1] <= 1.0
@@ -393,8 +403,8 @@ def test_reproduces_independent_direct_solve(params):
     the round-off floor of the cost at |G| ~ 2.4e-3 = 1.7e-5 |G^0| (before the fix of the
     converged flag that ended as a false "converged"); at gtol 5e-5 the run converges at
     |G| = 2.0e-3 (iteration 38) with the same J to 1e-9."""
-    design = optimize_feedforward(params, load_config(projection=False, quadrature='left',
-                                                      gtol=5e-5))
+    design = optimize_feedforward(params, load_config(preset='paper', projection=False,
+                                                      quadrature='left', gtol=5e-5))
     assert design.result.converged, design.result.message
     assert design.result.cost == pytest.approx(J_IPOPT, rel=0.005)
     assert design.std_reduction >= 0.95
@@ -402,14 +412,15 @@ def test_reproduces_independent_direct_solve(params):
 
 @pytest.mark.slow
 def test_fine_step_reaches_99_percent(params):
-    design = optimize_feedforward(params, load_config(dt=0.005))
+    design = optimize_feedforward(params, load_config(preset='paper', dt=0.005,
+                                                      control_dt=0.005))
     assert design.result.converged
     assert design.std_reduction >= 0.99
 
 
 @pytest.mark.slow
 def test_shipped_reference_is_reproducible(params, tmp_path):
-    """Regenerate with the CLI defaults; |u - u_shipped| <= 0.05 N (max|u| ~ 195 N).
+    """Regenerate with the CLI defaults (multirate); |u - u_shipped| <= 0.05 N.
 
     The default stop (gtol 1e-5) leaves u within ~4e-3 N of the exact optimum, so two
     converged runs agree far better than the tolerance, which leaves room for round-off
@@ -427,5 +438,9 @@ def test_shipped_reference_is_reproducible(params, tmp_path):
     assert shipped.metadata['weights']['quadrature'] == load_config().quadrature
     assert shipped.metadata['final_cost'] == pytest.approx(J_DEFAULT, rel=1e-6)
     assert np.max(np.abs(fresh.u - shipped.u)) <= 0.05
+    assert (shipped.metadata['control_dt'], shipped.metadata['integration_dt']) == (0.02, 0.005)
+    continuous = shipped.metadata['contact_force_continuous']
+    assert continuous['dt'] <= 0.002 and continuous['std_reduction'] >= 0.958
+    assert continuous['controlled']['std'] == pytest.approx(STD_MULTIRATE_IPOPT, abs=0.002)
     assert fresh.metadata['final_cost'] == pytest.approx(shipped.metadata['final_cost'],
                                                          rel=1e-7)

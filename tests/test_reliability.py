@@ -304,7 +304,7 @@ def test_feedforward_file_errors_are_clear(tmp_path):
     good = tmp_path / 'good.csv'
     Feedforward(dt=0.02, u=np.ones(100)).write(str(good))
     with pytest.raises(FeedforwardFileError, match='dt'):
-        read_feedforward(str(good)).check_fits(0.01, 1.0)
+        read_feedforward(str(good)).check_fits(0.03, 1.0)   # 0.02 s is no multiple of 0.03 s
     with pytest.raises(FeedforwardFileError, match='covers'):
         read_feedforward(str(good)).check_fits(0.02, 10.0)
 

@@ -1,12 +1,17 @@
 # Optimal feedforward problem of the paper (eqs. 73, 89-92) and the adjoint optimizer settings.
-# Read by `scripts/panto optimize` (panto_control.ocp.load_config). Missing keys keep these
-# defaults; unknown keys are errors. Weights act on SI deviations (rad, m, rad/s, m/s, N).
-# Discrete cost (trapezoid rule, the default; see panto_control/ocp.py):
-#   J = dt sum_{k=0}^{N} w_k [g_z(z_k) + g_F(F_k)] + dt sum_{k=0}^{N-1} g_u(u_k) + h(z_N),
-#   w_0 = w_N = 1/2, else 1; u is piecewise constant (no u_N), so its integral is exact.
+# Read by `scripts/panto optimize` (panto_control.ocp.config.load_config). Missing keys keep
+# the paper's defaults; unknown keys are errors. Weights act on SI deviations (rad, m, rad/s,
+# m/s, N). Multirate default: u at the paper's 50 Hz, the state and the cost on every 5 ms
+# integration step (dt chosen by the convergence study in docs/feedforward.md: halving it
+# changes the continuous-record std of the optimum by < 1 %). The paper's grid (dt =
+# control_dt = 0.02 s, J* = 3821.87) is the preset feedforward_paper.yaml.
+# Discrete cost (trapezoid rule, the default; see panto_control/ocp/cost.py), M = N n steps:
+#   J = dt sum_{j=0}^{M} w_j [g_z(z_j) + g_F(F_j)] + control_dt sum_{k=0}^{N-1} g_u(u_k)
+#       + h(z_M),  w_0 = w_M = 1/2, else 1; u piecewise constant over control_dt.
 problem:
   horizon: 10.0       # T [s]
-  dt: 0.02            # integration step = control step (u piecewise constant) [s]
+  control_dt: 0.02    # control step: u held over it; the feedforward file's grid [s]
+  dt: 0.005           # integration step = control_dt / n, n = 4 (the simulator's step) [s]
   u_initial: 0.0      # initial guess u^0 [N] (constant)
   projection: true    # coordinate-partitioning projection after each RK4 step (the simulator)
 cost:

@@ -1,4 +1,10 @@
-"""``panto optimize``: adjoint-based optimal feedforward (paper Sect. 5.2 and 6.4) to a file."""
+"""``panto optimize``: adjoint-based optimal feedforward (paper Sect. 5.2 and 6.4) to a file.
+
+The control u is held over ``--control-dt`` (the file's grid); the state is integrated and
+the cost evaluated on every integration step ``--dt`` = control_dt / n (defaults:
+config/feedforward.yaml, the multirate problem chosen in docs/feedforward.md;
+``--preset paper`` is the paper's grid, dt = control_dt = 0.02 s).
+"""
 
 from __future__ import annotations
 
@@ -18,8 +24,14 @@ def register(subparsers):
     parser.add_argument('--config', metavar='FILE', default=None,
                         help='feedforward problem/optimizer YAML (default: '
                              'panto_control/config/feedforward.yaml)')
-    add_grid(parser, dt_help='integration and control step [s]', duration_help='horizon T [s]',
-             source='from --config')
+    parser.add_argument('--preset', metavar='NAME', default=None,
+                        help='a shipped problem instead of --config: paper (the paper\'s grid, '
+                             'dt = control_dt = 0.02 s)')
+    add_grid(parser, dt_help='integration step, control_dt / n [s]',
+             duration_help='horizon T [s]', source='from --config')
+    parser.add_argument('--control-dt', type=float, default=None, metavar='S',
+                        help='control step: u held over it, the file\'s grid [s] (default: '
+                             'from --config)')
     parser.add_argument('--max-iter', type=int, default=None, metavar='N',
                         help='conjugate-gradient iteration limit (default: from --config)')
     parser.add_argument('--out', metavar='FEEDFORWARD.csv', required=True,
@@ -37,16 +49,38 @@ def _load(args):
     from panto_control.ocp.config import ConfigError, default_config_file, load_config
 
     try:
-        config = load_config(args.config, dt=args.dt, horizon=args.duration,
+        config = load_config(args.config, preset=args.preset, dt=args.dt,
+                             control_dt=args.control_dt, horizon=args.duration,
                              max_iter=args.max_iter)
+        source = args.config or default_config_file(args.preset)
     except ConfigError as exc:
         raise CliError(str(exc)) from None
     try:
         params = load_parameters(args.params)
     except ParameterError as exc:
         raise CliError(str(exc)) from None
-    return (params, config, args.params or default_parameter_file(),
-            args.config or default_config_file())
+    return params, config, args.params or default_parameter_file(), source
+
+
+def _summary(design) -> list:
+    """Result lines: convergence, J and its controllable part, contact force on both grids."""
+    res, cfg, cont = design.result, design.problem.config, design.continuous
+    ini, fin = design.initial, design.final
+    return [
+        f'{"converged" if res.converged else "NOT converged"} after {res.iterations} '
+        f'iterations ({res.message}); {res.wall_time:.2f} s, {res.gradient_evaluations} '
+        f'gradients, {res.cost_evaluations} line-search costs',
+        f'cost J: {ini["J"]:.4f} -> {res.cost:.4f} (controllable part, control + force terms: '
+        f'{ini["controllable"]:.4f} -> {fin["controllable"]:.4f}); |G|: '
+        f'{res.history[0]["grad_norm"]:.3e} -> {res.grad_norm:.3e}',
+        f'contact force, {cont["grid"]}: mean {cont["uncontrolled"].mean:.3f} -> '
+        f'{cont["controlled"].mean:.3f} N (mu_F = {100 * design.continuous_mean_change:.3f} '
+        f'%), std {cont["uncontrolled"].std:.3f} -> {cont["controlled"].std:.3f} N '
+        f'(lambda_F = {100 * design.continuous_std_reduction:.3f} %)',
+        f'contact force on the problem\'s {1e3 * cfg.dt:g} ms integration grid: std '
+        f'{ini["F_std"]:.3f} -> {fin["F_std"]:.3f} N (lambda_F = '
+        f'{100 * design.std_reduction:.3f} %)',
+    ]
 
 
 def run(args):
@@ -55,10 +89,11 @@ def run(args):
 
     from panto_control.ocp.design import optimize_feedforward, write_design
 
-    print(f'optimizing the feedforward: T = {config.horizon:g} s, dt = {config.dt:g} s '
-          f'({config.steps} controls), CG {config.optimizer.variant}, quadrature '
+    print(f'optimizing the feedforward: T = {config.horizon:g} s, control_dt = '
+          f'{config.control_dt:g} s ({config.steps} controls), integration dt = {config.dt:g} s '
+          f'({config.substeps} per control), CG {config.optimizer.variant}, quadrature '
           f'{config.quadrature}, projection {"on" if config.projection else "off"} '
-          f'(parameters {params.digest()})')
+          f'(parameters {params.digest()}, {config_source})')
     try:
         design = optimize_feedforward(params, config,
                                       progress=False if args.no_progress else None)
@@ -69,16 +104,9 @@ def run(args):
     except OSError as exc:
         raise CliError(f'cannot write {args.out!r}: {exc.strerror or exc}') from None
     res = design.result
-    print(f'{"converged" if res.converged else "NOT converged"} after {res.iterations} '
-          f'iterations ({res.message}); {res.wall_time:.2f} s, '
-          f'{res.gradient_evaluations} gradients, {res.cost_evaluations} line-search costs')
-    print(f'cost J: {design.initial["J"]:.4f} -> {res.cost:.4f}; |G|: '
-          f'{res.history[0]["grad_norm"]:.3e} -> {res.grad_norm:.3e}')
-    print(f'contact force mean {design.initial["F_mean"]:.3f} -> {design.final["F_mean"]:.3f}'
-          f' N (mu_F = {100 * design.mean_change:.3f} %), std '
-          f'{design.initial["F_std"]:.3f} -> {design.final["F_std"]:.3f} N '
-          f'(lambda_F = {100 * design.std_reduction:.3f} %)')
-    print(f'wrote {path} ({config.steps} rows) and {hist} ({len(res.history)} rows)')
+    print('\n'.join(_summary(design)))
+    print(f'wrote {path} ({config.steps} rows of control_dt = {config.control_dt:g} s) and '
+          f'{hist} ({len(res.history)} rows)')
     if not res.converged:
         hint = ('raise --max-iter' if res.iterations >= config.optimizer.max_iter else
                 'the file holds the best iterate found')

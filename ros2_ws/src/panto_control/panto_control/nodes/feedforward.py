@@ -2,10 +2,13 @@
 
 Loads the feedforward file (parameter ``feedforward_file``; default the shipped
 ``config/feedforward_reference.csv`` made by ``scripts/panto optimize``) and, on every
-``/clock`` tick t_k of the simulator, publishes ``/pantograph/command`` for the steps up to
-k + ``lookahead`` not yet published, each stamped with its step time and u looked up on the
-file's grid (zero-order hold). Refuses to start if the file is missing or malformed or its
-dt/horizon do not fit the simulator's ``dt`` and ``duration``.
+``/clock`` tick t_k of the simulator, publishes ``/pantograph/command`` for the simulator
+steps up to k + ``lookahead`` not yet published, one per simulator step, each stamped with
+its step time. Hold semantics: the file's control value u_i is held over the n = control_dt
+/ dt simulator steps of its interval (zero-order hold; the same u as ``panto simulate
+--feedforward``, :meth:`panto_sim.formats.feedforward.Feedforward.held`). Refuses to start
+if the file is missing or malformed, its control grid is not a whole number of simulator
+steps or it does not cover the simulator's ``duration``.
 """
 
 from __future__ import annotations
@@ -40,11 +43,13 @@ class FeedforwardNode(Node):
         self.feedforward.check_fits(grid.dt, grid.duration)
         self.dt = grid.dt
         self.steps = grid.steps
+        self.u = self.feedforward.held(self.dt, self.steps)     # u per simulator step
         self.follower = TickFollower(self.dt, self.steps, self.lookahead)
         self.pub = self.create_publisher(ActuatorCommand, COMMAND_TOPIC, STREAM_QOS)
         self.create_subscription(Clock, CLOCK_TOPIC, self._on_clock, CLOCK_TICK_QOS)
         self.get_logger().info(f'feedforward {self.path}: {self.feedforward.steps} steps of '
-                               f'{self.feedforward.dt:g} s')
+                               f'{self.feedforward.dt:g} s, each held over '
+                               f'{self.feedforward.substeps(self.dt)} simulator steps')
 
     def _on_clock(self, msg: Clock):
         for k in self.follower.steps_for_tick(msg.clock.sec * 1_000_000_000
@@ -52,7 +57,7 @@ class FeedforwardNode(Node):
             command = ActuatorCommand()
             command.header.stamp.sec, command.header.stamp.nanosec = stamp_of_step(k, self.dt)
             command.step = k
-            command.force = self.feedforward.value_at_step(k)
+            command.force = float(self.u[k])
             self.pub.publish(command)
 
 

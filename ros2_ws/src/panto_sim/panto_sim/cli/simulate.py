@@ -13,7 +13,7 @@ def register(subparsers):
     parser = subparsers.add_parser(NAME, help=HELP, description=HELP)
     add_params(parser)
     add_grid(parser)
-    add_feedforward(parser, default='none: u = 0; held over each step')
+    add_feedforward(parser, default='none: u = 0; each value held over its control interval')
     parser.add_argument('--out', metavar='RUN.csv', required=True, help='output CSV')
     parser.set_defaults(func=run)
     return parser
@@ -39,7 +39,7 @@ def run_simulation(args):
             feedforward.check_fits(params.dt, params.duration)
         except FeedforwardFileError as exc:
             raise CliError(str(exc)) from None
-        u = feedforward.u[:steps].copy()
+        u = feedforward.held(params.dt, steps)      # u_k held over its dt steps
     try:
         return simulate(params, u=u)
     except SimulationError as exc:
