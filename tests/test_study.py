@@ -6,13 +6,16 @@ import subprocess
 import sys
 
 import numpy as np
+import pytest
 
 from panto_sim.formats.feedforward import read_feedforward
 from panto_sim.model.integrator import simulate
-from panto_sim.recording.reader import open_run
 from panto_sim.model.params import load_parameters
+from panto_sim.recording.reader import open_run
 
 
+@pytest.mark.ros
+@pytest.mark.slow
 def test_study_runs_the_paper_study_end_to_end(tmp_path):
     out = tmp_path / 'study'
     result = subprocess.run([sys.executable, '-m', 'panto_sim.cli.main', 'study', '--out', str(out)],
@@ -23,7 +26,7 @@ def test_study_runs_the_paper_study_end_to_end(tmp_path):
                  'comparison.rrd', 'report.txt', 'study_force.png', 'study_histogram.png'):
         assert (out / name).stat().st_size > 0, name
     params = load_parameters()
-    from panto_sim.formats.feedforward import reference_feedforward_file
+    from panto_control.controllers.registry import reference_feedforward_file
     u = read_feedforward(reference_feedforward_file()).u[:params.steps]
     expected = {'uncontrolled': simulate(params).contact_force,
                 'controlled': simulate(params, u=u).contact_force}

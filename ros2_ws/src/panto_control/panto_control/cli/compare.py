@@ -180,10 +180,9 @@ def write_figures(out_dir, unc, con, feedforward, history):
 
 
 def _load(args):
+    from panto_control.ocp.config import default_reference_file
     from panto_sim.formats.feedforward import FeedforwardFileError, read_feedforward
     from panto_sim.model.params import ParameterError, load_parameters
-
-    from panto_control.ocp.config import default_reference_file
 
     path = args.feedforward or default_reference_file()
     try:
@@ -202,6 +201,7 @@ def run(args):
 
     path, feedforward, params = _load(args)
     import numpy as np
+
     from panto_sim.model.integrator import SimulationError, simulate
 
     try:

@@ -44,9 +44,8 @@ def register(subparsers):
 
 
 def _load(args):
-    from panto_sim.model.params import ParameterError, default_parameter_file, load_parameters
-
     from panto_control.ocp.config import ConfigError, default_config_file, load_config
+    from panto_sim.model.params import ParameterError, default_parameter_file, load_parameters
 
     try:
         config = load_config(args.config, preset=args.preset, dt=args.dt,
@@ -85,9 +84,8 @@ def _summary(design) -> list:
 
 def run(args):
     params, config, params_source, config_source = _load(args)
-    from panto_sim.model.integrator import SimulationError
-
     from panto_control.ocp.design import optimize_feedforward, write_design
+    from panto_sim.model.integrator import SimulationError
 
     print(f'optimizing the feedforward: T = {config.horizon:g} s, control_dt = '
           f'{config.control_dt:g} s ({config.steps} controls), integration dt = {config.dt:g} s '

@@ -14,16 +14,21 @@ steps or it does not cover the simulator's ``duration``.
 from __future__ import annotations
 
 import sys
-from panto_msgs.msg import ActuatorCommand
-from rosgraph_msgs.msg import Clock
-from rclpy.node import Node
 
-from panto_sim.formats.feedforward import read_feedforward, reference_feedforward_file
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+
+from panto_control.controllers.registry import reference_feedforward_file
+from panto_msgs.msg import ActuatorCommand
+from panto_sim.formats.feedforward import read_feedforward
 from panto_sim.hil.core import TickFollower, stamp_of_step
-from panto_sim.ros.node_main import run_node
 from panto_sim.model.params import PantographParameters
-from panto_sim.ros.qos import CLOCK_TICK_QOS, CLOCK_TOPIC, COMMAND_TOPIC, STREAM_QOS
+from panto_sim.ros.node_main import run_node
 from panto_sim.ros.parameters import check_unknown, declare, declare_model_parameters
+from panto_sim.ros.qos import CLOCK_TICK_QOS, CLOCK_TOPIC, COMMAND_TOPIC, STREAM_QOS
+
+#: The node's settings (besides the model's dt and duration).
+SETTING_NAMES = ('feedforward_file', 'lookahead')
 
 
 class FeedforwardNode(Node):
@@ -37,7 +42,7 @@ class FeedforwardNode(Node):
                        '(default: the shipped feedforward_reference.csv)', read_only=True)
         self.lookahead = declare(self, 'lookahead', 10, 'steps published ahead of the '
                                  'simulation clock [-]', read_only=True, int_range=(0, 1000))
-        check_unknown(self, ('feedforward_file', 'lookahead'))
+        check_unknown(self, SETTING_NAMES)
         self.path = path or reference_feedforward_file()
         self.feedforward = read_feedforward(self.path)          # FeedforwardFileError
         self.feedforward.check_fits(grid.dt, grid.duration)

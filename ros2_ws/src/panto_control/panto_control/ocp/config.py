@@ -13,11 +13,10 @@ from dataclasses import dataclass, field, fields
 
 import numpy as np
 
-from panto_sim.formats.feedforward import reference_feedforward_file
-from panto_sim.model.params import package_share
-
+from panto_control.controllers.registry import reference_feedforward_file
 from panto_control.ocp.cost import N_STATE, QUADRATURES, STATE_NAMES, QuadraticCost
 from panto_control.ocp.optimizer import OptimizerSettings, SettingsError
+from panto_sim.model.params import package_share
 
 
 class ConfigError(ValueError):

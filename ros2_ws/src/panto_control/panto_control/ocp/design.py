@@ -9,12 +9,12 @@ import os
 from dataclasses import dataclass, field
 
 import numpy as np
-from panto_sim.report.continuous import CONTINUOUS_DT, continuous_record
-from panto_sim.report.paper import mean_change, std_reduction
 
 from panto_control.ocp.config import FeedforwardConfig
-from panto_control.ocp.problem import PantographOCP
 from panto_control.ocp.optimizer import OptimizationResult, minimize
+from panto_control.ocp.problem import PantographOCP
+from panto_sim.report.continuous import CONTINUOUS_DT, continuous_record
+from panto_sim.report.paper import mean_change, std_reduction
 
 #: Suffix of the cost-history file written next to a feedforward file.
 HISTORY_SUFFIX = '_history.csv'

@@ -29,9 +29,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from panto_sim.model import kernels
-from panto_sim.model.integrator import (Integrator, SimulationError, choose_partition,
-                                        support_stages)
 
 from panto_control.ocp.adjoint import backward_sweep, impulse_response
 from panto_control.ocp.config import FeedforwardConfig
@@ -39,6 +36,13 @@ from panto_control.ocp.cost import N_STATE
 from panto_control.ocp.preconditioner import SpectralPreconditioner
 from panto_control.ocp.sensitivities import simulate_sensitivities
 from panto_control.ocp.sweeps import stage_sweep
+from panto_sim.model import kernels
+from panto_sim.model.integrator import (
+    Integrator,
+    SimulationError,
+    choose_partition,
+    support_stages,
+)
 
 
 class PantographOCP:

@@ -1,7 +1,7 @@
 """The feedforward file: an offline control history u(t) on its control grid.
 
 Written by ``scripts/panto optimize``, applied by ``scripts/panto simulate --feedforward`` and
-by the ``panto_control feedforward`` node. Format (UTF-8 text)::
+by the feedforward controller node. Format (UTF-8 text)::
 
     # panto-feedforward {"format": 1, "control_dt": 0.02, "dt": 0.02, "steps": 500, ...}
     t,u
@@ -21,22 +21,14 @@ is then inferred from the rows and must be uniform.
 from __future__ import annotations
 
 import json
-import os
 from dataclasses import dataclass, field
 
 import numpy as np
-
-from panto_sim.model.params import package_share
 
 MAGIC = '# panto-feedforward '
 FORMAT_VERSION = 1
 #: Relative tolerance on the uniformity of the time grid and on dt comparisons.
 GRID_RTOL = 1e-9
-
-
-def reference_feedforward_file() -> str:
-    """The shipped reference feedforward: panto_control/config/feedforward_reference.csv."""
-    return os.path.join(package_share('panto_control'), 'config', 'feedforward_reference.csv')
 
 
 class FeedforwardFileError(ValueError):

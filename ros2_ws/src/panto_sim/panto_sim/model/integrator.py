@@ -19,8 +19,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from panto_sim.model import kernels
-from panto_sim.model.reference import PantographModel, support_motion
 from panto_sim.model.params import PantographParameters
+from panto_sim.model.reference import PantographModel, support_motion
 
 
 class SimulationError(RuntimeError):

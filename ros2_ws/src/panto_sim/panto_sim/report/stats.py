@@ -19,7 +19,6 @@ import numpy as np
 from panto_sim.report.paper import PAPER_TABLE2, mean_change, std_reduction
 
 
-
 @dataclass
 class ForceStats:
     """Contact-force statistics of one run [N]; ``share_nonnegative`` in [0, 1]."""
