@@ -14,8 +14,6 @@ from scipy import optimize
 
 from panto_control.ocp.line_search import bracket, brent, line_search
 
-pytestmark = pytest.mark.unit
-
 #: name, phi(alpha), phi'(alpha): unimodal on alpha > 0, minimum away from 0, not quadratic.
 FUNCTIONS = {
     'exp-linear': (lambda a: math.exp(a) - 3.0 * a, lambda a: math.exp(a) - 3.0),

@@ -15,8 +15,6 @@ from panto_sim.model.integrator import Integrator, reference_simulate, support_s
 from panto_sim.model.params import load_parameters
 from panto_sim.report.continuous import continuous_record
 
-pytestmark = pytest.mark.unit
-
 
 @pytest.fixture(scope='module')
 def params():
@@ -211,6 +209,41 @@ def test_simulate_cli_applies_the_hold(tmp_path, params):
     bad = subprocess.run([sys.executable, '-m', 'panto_sim.cli.main', 'simulate', '--dt',
                           '0.015', '--duration', '0.3', '--feedforward', str(ff), '--out',
                           str(tmp_path / 'bad.csv')], capture_output=True, text=True)
+    assert bad.returncode == 2
+    assert bad.stderr.strip().count('\n') == 0 and 'whole number' in bad.stderr
+
+
+@pytest.mark.ros
+def test_lockstep_node_set_holds_the_control_like_panto_simulate(tmp_path):
+    """Simulator at 5 ms, feedforward file at 20 ms: the node holds each value over its 4
+    steps; the lockstep run equals ``panto simulate`` bit for bit."""
+    import subprocess
+    import sys
+
+    from panto_sim.recording.reader import open_run
+
+    ff = tmp_path / 'ff.csv'
+    u = 80.0 * np.sin(2 * np.pi * 1.3 * 0.02 * np.arange(50)) - 10.0
+    Feedforward(dt=0.02, u=u).write(str(ff))
+    panto = [sys.executable, '-m', 'panto_sim.cli.main']
+    grid = ['--dt', '0.005', '--duration', '1.0', '--feedforward', str(ff)]
+    run = subprocess.run(panto + ['run', '--controller', 'feedforward', '--record',
+                                  str(tmp_path), '--name', 'run'] + grid,
+                         capture_output=True, text=True, timeout=300)
+    assert run.returncode == 0, run.stdout + run.stderr
+    offline = subprocess.run(panto + ['simulate', '--out', str(tmp_path / 'sim.csv')] + grid,
+                             capture_output=True, text=True, timeout=120)
+    assert offline.returncode == 0, offline.stderr
+    table = np.loadtxt(tmp_path / 'sim.csv', delimiter=',', skiprows=1)
+    recording = open_run(str(tmp_path / 'run.mcap'))
+    force = recording.contact_force()
+    assert np.array_equal(force['step'], np.arange(201))
+    assert np.array_equal(force['force'], table[:, 12])
+    commands = recording.series('/pantograph/command')
+    assert np.array_equal(commands['force'][:200], np.repeat(u, 4))
+    bad = subprocess.run(panto + ['run', '--controller', 'feedforward', '--dt', '0.015',
+                                  '--duration', '0.3', '--feedforward', str(ff)],
+                         capture_output=True, text=True, timeout=120)
     assert bad.returncode == 2
     assert bad.stderr.strip().count('\n') == 0 and 'whole number' in bad.stderr
 
