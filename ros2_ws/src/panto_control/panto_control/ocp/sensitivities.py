@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import numba
 import numpy as np
+
 from panto_sim.model import _generated as gen
 from panto_sim.model import kernels
 

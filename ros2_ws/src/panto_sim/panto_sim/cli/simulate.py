@@ -13,7 +13,7 @@ def register(subparsers):
     parser = subparsers.add_parser(NAME, help=HELP, description=HELP)
     add_params(parser)
     add_grid(parser)
-    add_feedforward(parser, default='none: u = 0; held over each step')
+    add_feedforward(parser, default='none: u = 0; each value held over its control interval')
     parser.add_argument('--u-max', type=float, default=None, metavar='N',
                         help='actuator force limit [N]: u is saturated to +-u_max as the '
                              'simulator node does (default: its u_max setting)')
@@ -44,7 +44,8 @@ def run_simulation(args):
             feedforward.check_fits(params.dt, params.duration)
         except FeedforwardFileError as exc:
             raise CliError(str(exc)) from None
-        u = saturate(feedforward.u[:steps], args.u_max if args.u_max is not None
+        u = saturate(feedforward.held(params.dt, steps),    # u_k held over its dt steps
+                     args.u_max if args.u_max is not None
                      else SETTINGS_BY_NAME['u_max'].default)
     try:
         return simulate(params, u=u)
