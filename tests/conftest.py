@@ -127,10 +127,14 @@ def python_child(spawn):
 
 
 def pytest_collection_modifyitems(config, items):
-    """Mark each test `ros` (it uses the ROS environment of child processes) or `unit`."""
+    """Mark each test `ros` (it uses the ROS environment of child processes) or `unit`.
+
+    A `slow` test without ROS processes is not `unit`: the quick set (`-m unit`) stays quick.
+    """
     for item in items:
         marks = {mark.name for mark in item.iter_markers()}
-        if 'ros' in marks or 'unit' in marks:
+        if 'ros' in marks or 'unit' in marks or 'slow' in marks and 'ros_env' not in \
+                item.fixturenames:
             continue
         item.add_marker(pytest.mark.ros if 'ros_env' in item.fixturenames
                         else pytest.mark.unit)
