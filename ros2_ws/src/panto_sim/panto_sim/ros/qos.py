@@ -1,59 +1,41 @@
-"""QoS of panto's topics (shared by every node, the recorder and the replay tool).
+"""rclpy QoS profiles of panto's topics, built from the plain data of :mod:`panto_sim.topics`.
 
-| topic                | reliability | history         | durability      | why                    |
-|----------------------|-------------|-----------------|-----------------|------------------------|
-| /pantograph/state    | reliable    | keep last 5000  | volatile        | no sample lost at 1 kHz|
-| /contact_force       | reliable    | keep last 5000  | volatile        | controllers see every F|
-| /pantograph/command  | reliable    | keep last 5000  | volatile        | every u reaches plant  |
-| /catenary/support    | reliable    | keep last 5000  | volatile        | every step has a sample|
-| /clock               | reliable    | keep last 100   | volatile        | drives sim-time peers  |
-|  (peers' tick input) | reliable    | keep last 1     | volatile        | only the newest tick   |
-| /diagnostics         | reliable    | keep last 10    | volatile        | 1 Hz status            |
-| /pantograph/run_info | reliable    | keep last 1     | transient local | late joiners get it    |
-
-A depth of 5000 holds five seconds of data at 1 kHz: a subscriber that stalls for up to five
-seconds loses nothing, and a sample lost by the transport is still in the writer's history
-when the next heartbeat (Fast DDS default period 3 s) asks for its repair. Reliable
-publishers also serve best-effort subscribers. KEEP_ALL is not used: a dead but still
-matched subscriber would then block the simulator's publish calls.
+The table and the reasons for each profile are in :mod:`panto_sim.topics`; this module only
+turns them into ``rclpy.qos.QoSProfile`` objects (and re-exports the topic names).
 """
 
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-STATE_TOPIC = '/pantograph/state'
-CONTACT_FORCE_TOPIC = '/contact_force'
-COMMAND_TOPIC = '/pantograph/command'
-SUPPORT_TOPIC = '/catenary/support'
-CLOCK_TOPIC = '/clock'
-DIAGNOSTICS_TOPIC = '/diagnostics'
-RUN_INFO_TOPIC = '/pantograph/run_info'
+from panto_sim import topics
+from panto_sim.topics import (CLOCK_TOPIC, COMMAND_TOPIC, CONTACT_FORCE_TOPIC,
+                              DIAGNOSTICS_TOPIC, PROGRESS_TOPIC, RUN_INFO_TOPIC, STATE_TOPIC,
+                              STREAM_DEPTH, SUPPORT_TOPIC)
 
-STREAM_DEPTH = 5000
+__all__ = ['CLOCK_TOPIC', 'COMMAND_TOPIC', 'CONTACT_FORCE_TOPIC', 'DIAGNOSTICS_TOPIC',
+           'PROGRESS_TOPIC', 'RUN_INFO_TOPIC', 'STATE_TOPIC', 'STREAM_DEPTH', 'SUPPORT_TOPIC',
+           'CLOCK_QOS', 'CLOCK_TICK_QOS', 'DIAGNOSTICS_QOS', 'LATCHED_QOS', 'PROGRESS_QOS',
+           'STREAM_QOS', 'TOPIC_QOS', 'profile']
 
-STREAM_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=STREAM_DEPTH,
-                        reliability=ReliabilityPolicy.RELIABLE,
-                        durability=DurabilityPolicy.VOLATILE)
-CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
-                       reliability=ReliabilityPolicy.RELIABLE,
-                       durability=DurabilityPolicy.VOLATILE)
-#: The catenary and the feedforward act on the newest tick only: they publish every step up
-#: to tick + lookahead, so skipping older ticks loses nothing and saves a callback a step.
-CLOCK_TICK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
-                            reliability=ReliabilityPolicy.RELIABLE,
-                            durability=DurabilityPolicy.VOLATILE)
-DIAGNOSTICS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
-                             reliability=ReliabilityPolicy.RELIABLE,
-                             durability=DurabilityPolicy.VOLATILE)
-LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
-                         reliability=ReliabilityPolicy.RELIABLE,
-                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+_HISTORY = {'keep_last': HistoryPolicy.KEEP_LAST, 'keep_all': HistoryPolicy.KEEP_ALL}
+_RELIABILITY = {'reliable': ReliabilityPolicy.RELIABLE,
+                'best_effort': ReliabilityPolicy.BEST_EFFORT}
+_DURABILITY = {'volatile': DurabilityPolicy.VOLATILE,
+               'transient_local': DurabilityPolicy.TRANSIENT_LOCAL}
 
-TOPIC_QOS = {
-    STATE_TOPIC: STREAM_QOS,
-    CONTACT_FORCE_TOPIC: STREAM_QOS,
-    COMMAND_TOPIC: STREAM_QOS,
-    SUPPORT_TOPIC: STREAM_QOS,
-    CLOCK_TOPIC: CLOCK_QOS,
-    DIAGNOSTICS_TOPIC: DIAGNOSTICS_QOS,
-    RUN_INFO_TOPIC: LATCHED_QOS,
-}
+
+def profile(qos: topics.Qos) -> QoSProfile:
+    """The rclpy profile of a :class:`panto_sim.topics.Qos`."""
+    return QoSProfile(depth=qos.depth, history=_HISTORY[qos.history],
+                      reliability=_RELIABILITY[qos.reliability],
+                      durability=_DURABILITY[qos.durability])
+
+
+STREAM_QOS = profile(topics.STREAM_QOS)
+CLOCK_QOS = profile(topics.CLOCK_QOS)
+CLOCK_TICK_QOS = profile(topics.CLOCK_TICK_QOS)
+DIAGNOSTICS_QOS = profile(topics.DIAGNOSTICS_QOS)
+LATCHED_QOS = profile(topics.LATCHED_QOS)
+PROGRESS_QOS = profile(topics.PROGRESS_QOS)
+
+#: What the panto publishers offer, per topic.
+TOPIC_QOS = {topic: profile(qos) for topic, qos in topics.OFFERED.items()}
