@@ -156,7 +156,7 @@ def recorded(tmp_path_factory, ros_env):
 
 # ------------------------------------------------------------------------------ ROS-free
 def test_message_definition_is_rosbag2_concatenation():
-    from panto_sim.recording.writer import DELIMITER, message_definition
+    from panto_sim.recording.definitions import DELIMITER, message_definition
 
     text = message_definition('panto_msgs/msg/ContactForce')
     share = Path(os.environ['PANTO_ROOT']) / 'ros2_ws/install/panto_msgs/share/panto_msgs/msg'
@@ -175,8 +175,8 @@ def test_stamp_read_from_cdr_bytes_and_qos_yaml():
     from rclpy.serialization import serialize_message
     from rosgraph_msgs.msg import Clock
 
-    from panto_sim.recording.writer import (cdr_stamp_ns, parse_qos_profiles, qos_dict,
-                                       qos_profiles_yaml, type_hash)
+    from panto_sim.recording.definitions import cdr_stamp_ns, type_hash
+    from panto_sim.recording.qos import parse_qos_profiles, qos_dict, qos_profiles_yaml
 
     msg = PantographState(step=7)
     msg.header.stamp = Time(sec=12, nanosec=345_678_901)
@@ -291,7 +291,8 @@ def test_resimulate_reproduces_the_run(recorded):
 
 
 def test_resimulate_detects_a_different_run(recorded, tmp_path):
-    """Dropping the command stream changes u: the comparison must fail."""
+    """Dropping the command stream and the state (whose u is the applied command) changes u:
+    the comparison must fail."""
     from panto_sim.recording.reader import open_run
     from panto_sim.recording.writer import Rosbag2McapWriter
 
@@ -300,7 +301,7 @@ def test_resimulate_detects_a_different_run(recorded, tmp_path):
     writer = Rosbag2McapWriter(str(out))
     topics = {}
     for topic, log_time, data in run.raw_messages():
-        if topic == '/pantograph/command':
+        if topic in ('/pantograph/command', '/pantograph/state'):
             continue
         if topic not in topics:
             topics[topic] = writer.add_topic(topic, run.topic_type(topic))
@@ -367,9 +368,9 @@ def test_bad_files_give_one_clear_line(command, recorded, tmp_path):
         result = panto(command, path, *(['-o', tmp_path / 'x.rrd'] if command == 'rrd'
                                         else []))
         assert result.returncode == 2, result.stdout
-        lines = [line for line in result.stdout.splitlines() if line.strip()]
+        lines = [line for line in result.stderr.splitlines() if line.strip()]
         assert len(lines) == 1 and reason in lines[0] and 'Traceback' not in result.stderr
-    assert 'scripts/panto recover' in panto(command, truncated).stdout
+    assert 'scripts/panto recover' in panto(command, truncated).stderr
 
 
 # ------------------------------------------------------------------------------ signals
@@ -551,7 +552,7 @@ def test_recorder_keeps_up_with_a_60s_1khz_run(ros_env, tmp_path):
 @pytest.mark.slow
 def test_panto_run_recording_is_reproduced_rendered_and_reported(ros_env, tmp_path):
     """Through the real node set: `panto run --record`, then resimulate, rrd and report."""
-    if not (REPO / 'ros2_ws/src/panto_sim/panto_sim/cli_run.py').exists():
+    if not (REPO / 'ros2_ws/src/panto_sim/panto_sim/cli/run.py').exists():
         pytest.skip('panto run is not available')
     result = subprocess.run([PANTO, 'run', '--controller', 'feedforward', '--record',
                              str(tmp_path), '--name', 'ff'], cwd=str(REPO), env=ros_env,

@@ -11,12 +11,14 @@ Every problem with the file (missing, not MCAP, truncated, not a panto run) rais
 
 from __future__ import annotations
 
+import io
 import json
 import os
 
 import numpy as np
 
-from panto_sim.recording.writer import MCAP_MAGIC, ROSBAG2_METADATA, RUN_INFO_TOPIC, RUN_METADATA
+from panto_sim.recording.definitions import MCAP_MAGIC, RUN_METADATA, cdr_stamp_ns
+from panto_sim.topics import RUN_INFO_TOPIC, TYPES
 
 #: Numeric fields of the panto messages, in message order (header and step excluded).
 FIELDS = {
@@ -112,6 +114,15 @@ class Run:
         channel = self.channels[topic]
         return self.schemas[channel.schema_id].name
 
+    def check_type(self, topic: str) -> None:
+        """RunFileError unless a panto topic holds its panto message type."""
+        expected = TYPES.get(topic)
+        actual = self.topic_type(topic)
+        if expected is not None and actual.replace('/msg/', '/') != \
+                expected.replace('/msg/', '/'):
+            raise RunFileError(f'{self.path}: topic {topic} holds {actual} messages, not '
+                               f'{expected}: not a panto recording of {topic}')
+
     def run_metadata(self) -> dict:
         """The ``panto_run`` metadata, JSON values decoded (parameters as a dict)."""
         values = {}
@@ -121,6 +132,7 @@ class Run:
             except (TypeError, ValueError):
                 values[key] = text
         if 'parameters' not in values and self.counts.get(RUN_INFO_TOPIC):
+            self.check_type(RUN_INFO_TOPIC)
             for msg in self.decoded(RUN_INFO_TOPIC):  # run_info recorded, metadata lost
                 try:
                     info = json.loads(msg.data)
@@ -130,12 +142,6 @@ class Run:
                     values = {**info, **values}
                 break
         return values
-
-    def rosbag2_metadata(self) -> dict:
-        import yaml
-
-        text = self.metadata.get(ROSBAG2_METADATA, {}).get('serialized_metadata', '')
-        return yaml.safe_load(text) if text else {}
 
     def parameters(self):
         """The run's PantographParameters (RunFileError if the file has none)."""
@@ -181,6 +187,45 @@ class Run:
                 raise RunFileError(f'{self.path}: cannot decode {topic}: '
                                    f'{type(exc).__name__}: {exc}') from None
 
+    def stamps(self, topics) -> dict:
+        """``{topic: [simulation stamp [ns], ...]}`` in file order, without decoding.
+
+        Files written by panto log every message at its stamp, so the message indexes
+        suffice (no chunk is decompressed); other files are read and the stamp taken from
+        each message's leading header.
+        """
+        ids = {c.id: c.topic for c in self.channels.values() if c.topic in topics}
+        out = {topic: [] for topic in topics if topic in self.channels}
+        if self.header.library.startswith('panto_sim') and self._summary.chunk_indexes:
+            return self._indexed_times(ids, out)
+        for topic, log_time, data in self.raw_messages(list(out)):
+            stamp = cdr_stamp_ns(data)
+            out[topic].append(log_time if stamp is None else stamp)
+        return out
+
+    def _indexed_times(self, ids: dict, out: dict) -> dict:
+        from mcap.exceptions import McapError
+        from mcap.records import MessageIndex
+        from mcap.stream_reader import StreamReader
+
+        try:
+            with open(self.path, 'rb') as stream:
+                for chunk in self._summary.chunk_indexes:
+                    if not any(i in chunk.message_index_offsets for i in ids):
+                        continue
+                    stream.seek(chunk.chunk_start_offset + chunk.chunk_length)
+                    block = io.BytesIO(stream.read(chunk.message_index_length))
+                    reader = StreamReader(block, skip_magic=True)
+                    try:
+                        for record in reader.records:
+                            if isinstance(record, MessageIndex) and record.channel_id in ids:
+                                out[ids[record.channel_id]].extend(t for t, _ in record.records)
+                    except McapError:                     # end of the index block
+                        pass
+        except (OSError, ValueError) as exc:
+            raise RunFileError(f'{self.path}: unreadable message index ({exc})') from None
+        return out
+
     def has(self, topic: str) -> bool:
         return self.counts.get(topic, 0) > 0
 
@@ -191,6 +236,7 @@ class Run:
         """
         if not self.has(topic):
             raise RunFileError(f'{self.path}: no {topic} messages in the recording')
+        self.check_type(topic)
         fields = tuple(fields if fields is not None else FIELDS.get(topic, ()))
         t, steps, columns = [], [], [[] for _ in fields]
         has_step = None
