@@ -6,73 +6,70 @@ Usage::
         -p feedforward_file:=path/to/u.csv
 
 Messages are taken serialized (``raw=True``: no deserialization) and written as they arrive
-through the streaming writer of :mod:`panto_sim.mcap_record` (one compressed chunk in memory,
-flushed to disk every ``flush_period`` seconds), with log time = publish time = the message's
-simulation stamp, read from the first 8 bytes after the CDR header.  SIGINT or SIGTERM stops
-the recording: the subscriptions are drained (every message already received is written),
-then the file gets its summary.  After a SIGKILL the file lacks its summary; everything up to
-the last flush is recovered with ``scripts/panto recover BROKEN.mcap -o FIXED.mcap``.
+(:class:`panto_sim.recording.session.RecordingSession`: one compressed chunk in memory,
+flushed to disk every ``flush_period`` seconds), with log time = publish time = the
+message's simulation stamp. The subscriptions keep all samples (nothing is overwritten when
+the recorder falls behind) and the recorder publishes its progress on ``/recorder/progress``,
+so that a lockstep simulator never runs more than a window of steps ahead of it
+(:mod:`panto_sim.recording.backpressure`). It checks the step sequence of every stream topic
+and, at the end, logs and stores (``panto_integrity``) the missing steps, if any.
+
+SIGINT or SIGTERM stops the recording: the subscriptions are drained (every message already
+received is written), then the file gets its summary. A file that cannot be written (disk
+full) stops the recorder with one line naming the file and the disk, exit code 1. After a
+SIGKILL the file lacks its summary; everything up to the last flush is recovered with
+``scripts/panto recover BROKEN.mcap -o FIXED.mcap``.
 """
 
 from __future__ import annotations
 
 import datetime
 import importlib
-import json
 import os
 import resource
-import signal
 import sys
-import threading
 import time
 
-import rclpy
-from rclpy.clock import Clock, ClockType
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
-from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rcl_interfaces.msg import ParameterDescriptor, ParameterType
+from rclpy.clock import Clock, ClockType
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
 
-from panto_sim.recording.writer import (PANTO_TOPICS, RUN_INFO_TOPIC, RUN_METADATA, WALL_CLOCK_STAMP_NS,
-                          RecordingError, Rosbag2McapWriter, cdr_stamp_ns, leading_stamp,
-                          message_definition, qos_dict, sha256_file)
+from panto_sim import topics as panto_topics
+from panto_sim.recording.definitions import (ATTACHMENT_LIMIT, RecordingError,
+                                             message_definition, split_type_name)
+from panto_sim.recording.integrity import describe
+from panto_sim.recording.qos import offered_profile, qos_dict
+from panto_sim.recording.session import RecordingSession
+from panto_sim.recording.writer import StorageError
+from panto_sim.ros.node_main import run_node
+from panto_sim.ros.qos import profile
+from panto_sim.ros.recorder_gate import ProgressPublisher
 
-#: Topics recorded by default (``/clock`` is optional: add it to ``topics``).
-DEFAULT_TOPICS = [t for t in PANTO_TOPICS if t != '/clock']
-#: QoS the node set offers (used when a publisher's offer cannot be queried).
-DEFAULT_OFFERED = {
-    '/pantograph/state': qos_dict(depth=1000),
-    '/contact_force': qos_dict(depth=1000),
-    '/catenary/support': qos_dict(depth=1000),
-    '/pantograph/command': qos_dict(depth=1000),
-    '/clock': qos_dict(depth=100),
-    '/diagnostics': qos_dict(depth=10),
-    RUN_INFO_TOPIC: qos_dict(depth=1, durability='transient_local'),
-}
 DRAIN_IDLE = 0.3  # [s] without a message that ends the drain after a stop signal
 DRAIN_MAX = 10.0  # [s] upper bound of the drain
 BATCH_TAKE = 256  # messages taken per callback beyond the executor's one
+PROGRESS_PERIOD = 0.02  # [s] shortest interval between two progress messages
 
 
 def import_message_type(type_name: str):
-    """The Python class of ``pkg/msg/Type``."""
-    package, namespace, name = type_name.split('/')
+    """The Python class of ``pkg/msg/Type`` (RecordingError if it is not available)."""
+    package, namespace, name = split_type_name(type_name)
     try:
         return getattr(importlib.import_module(f'{package}.{namespace}'), name)
-    except (ImportError, AttributeError):
+    except (ImportError, AttributeError, ValueError):
         raise RecordingError(f'message type {type_name!r} is not available (is its package '
                              f'built and sourced?)') from None
 
 
-def qos_to_dict(profile) -> dict:
-    """An rclpy QoSProfile as the plain dict :mod:`panto_sim.mcap_record` stores."""
-    return qos_dict(history=profile.history.name, depth=profile.depth,
-                    reliability=profile.reliability.name, durability=profile.durability.name,
-                    deadline_ns=profile.deadline.nanoseconds,
-                    lifespan_ns=profile.lifespan.nanoseconds,
-                    liveliness=profile.liveliness.name,
-                    liveliness_lease_duration_ns=profile.liveliness_lease_duration.nanoseconds,
-                    avoid_ros_namespace_conventions=profile.avoid_ros_namespace_conventions)
+def qos_to_dict(qos) -> dict:
+    """An rclpy QoSProfile as the plain dict a recording stores."""
+    return qos_dict(history=qos.history.name, depth=qos.depth,
+                    reliability=qos.reliability.name, durability=qos.durability.name,
+                    deadline_ns=qos.deadline.nanoseconds, lifespan_ns=qos.lifespan.nanoseconds,
+                    liveliness=qos.liveliness.name,
+                    liveliness_lease_duration_ns=qos.liveliness_lease_duration.nanoseconds,
+                    avoid_ros_namespace_conventions=qos.avoid_ros_namespace_conventions)
 
 
 def peak_rss_mib() -> float:
@@ -94,8 +91,7 @@ def peak_rss_mib() -> float:
 def default_output_path(output: str) -> str:
     """File name of the recording: ``output`` itself, or ``<dir>/<timestamp>.mcap``."""
     stamp = datetime.datetime.now().strftime('%Y%m%d_%H%M%S')
-    if not output:
-        output = 'runs'
+    output = output or 'runs'
     if output.endswith(os.sep) or os.path.isdir(output) or not output.endswith('.mcap'):
         path = os.path.join(output, f'{stamp}.mcap')
         number = 1
@@ -106,18 +102,9 @@ def default_output_path(output: str) -> str:
     return output
 
 
-class _TopicState:
-    """Per-topic recording state (the writer's Topic is created on the first message)."""
-
-    __slots__ = ('name', 'type_name', 'stamped', 'topic', 'subscription', 'definition')
-
-    def __init__(self, name, type_name, definition):
-        self.name = name
-        self.type_name = type_name
-        self.definition = definition
-        self.stamped = leading_stamp(definition)
-        self.topic = None
-        self.subscription = None
+def _parameter(node, name, default, description, **kwargs):
+    return node.declare_parameter(name, default, ParameterDescriptor(
+        description=description, read_only=True, **kwargs)).value
 
 
 class RecorderNode(Node):
@@ -125,263 +112,231 @@ class RecorderNode(Node):
 
     def __init__(self):
         super().__init__('panto_recorder')
-        # -- parameters
-        self.declare_parameter('output', 'runs/', ParameterDescriptor(
-            description='output MCAP file, or directory for <timestamp>.mcap (path)',
-            read_only=True))
-        self.declare_parameter('topics', DEFAULT_TOPICS, ParameterDescriptor(
-            type=ParameterType.PARAMETER_STRING_ARRAY, read_only=True,
-            description='topics to record (names; "name:pkg/msg/Type" for non-panto topics; '
-                        'add /clock to record the clock)'))
-        self.declare_parameter('controller', '', ParameterDescriptor(
-            description='controller of the run, stored in the panto_run metadata (name)',
-            read_only=True))
-        self.declare_parameter('feedforward_file', '', ParameterDescriptor(
-            description='feedforward file of the run, attached to the recording (path)',
-            read_only=True))
-        self.declare_parameter('queue_depth', 1000, ParameterDescriptor(
-            description='subscription queue depth per topic (messages)', read_only=True))
-        self.declare_parameter('flush_period', 1.0, ParameterDescriptor(
-            description='period of writing the chunk in progress to disk (s, wall clock); '
-                        'bounds what a SIGKILL loses', read_only=True))
-        self.declare_parameter('chunk_size', 1024 * 1024, ParameterDescriptor(
-            description='uncompressed MCAP chunk size (bytes)', read_only=True))
-        output = self.get_parameter('output').value
-        topics = list(self.get_parameter('topics').value)
-        self.controller = self.get_parameter('controller').value
-        self.feedforward_file = self.get_parameter('feedforward_file').value
-        depth = int(self.get_parameter('queue_depth').value)
-        flush_period = float(self.get_parameter('flush_period').value)
-        chunk_size = int(self.get_parameter('chunk_size').value)
-        if depth < 1 or not flush_period > 0 or chunk_size < 1024:
-            raise RecordingError('queue_depth must be >= 1, flush_period > 0 s and chunk_size '
-                                 '>= 1024 bytes')
-        feedforward = None
-        if self.feedforward_file:
-            try:
-                with open(self.feedforward_file, 'rb') as stream:
-                    feedforward = stream.read()
-            except OSError as exc:
-                raise RecordingError(f'feedforward_file {self.feedforward_file!r} cannot be '
-                                     f'read: {exc.strerror}') from None
-        states = []
+        output = _parameter(self, 'output', 'runs/', 'output MCAP file, or directory for '
+                            '<timestamp>.mcap (path)')
+        topics = list(_parameter(
+            self, 'topics', list(panto_topics.RECORDED_BY_DEFAULT), 'topics to record (names; '
+            '"name:pkg/msg/Type" for non-panto topics; add /clock to record the clock)',
+            type=ParameterType.PARAMETER_STRING_ARRAY))
+        controller = _parameter(self, 'controller', '', 'controller of the run, stored in '
+                                'the panto_run metadata (name)')
+        feedforward = _parameter(self, 'feedforward_file', '', 'feedforward file of the run, '
+                                 'attached to the recording up to attachment_limit (path)')
+        depth = _parameter(self, 'queue_depth', 0, 'subscription queue per topic: 0 = keep '
+                           'all (nothing overwritten), N = keep the last N (messages)')
+        flush_period = _parameter(self, 'flush_period', 1.0, 'period of writing the chunk in '
+                                  'progress to disk (s, wall clock); bounds what a SIGKILL '
+                                  'loses')
+        chunk_size = _parameter(self, 'chunk_size', 1024 * 1024, 'uncompressed MCAP chunk '
+                                'size (bytes)')
+        limit = _parameter(self, 'attachment_limit', ATTACHMENT_LIMIT, 'largest feedforward '
+                           'file attached; a larger one is referenced by path and SHA-256 '
+                           '(bytes)')
+        pace = _parameter(self, 'pace_plant', True, 'publish /recorder/progress so that a '
+                          'lockstep simulator never runs ahead of this recorder (bool)')
+        if depth < 0 or not flush_period > 0 or chunk_size < 1024 or limit < 0:
+            raise RecordingError('queue_depth must be >= 0, flush_period > 0 s, chunk_size '
+                                 '>= 1024 bytes and attachment_limit >= 0 bytes')
+        types = {}
         for spec in topics:
             name, _, type_name = spec.partition(':')
-            type_name = type_name or PANTO_TOPICS.get(name)
+            type_name = type_name or panto_topics.TYPES.get(name)
             if not type_name:
                 raise RecordingError(f'topic {name!r} is not a panto topic: give its type as '
                                      f'"{name}:pkg/msg/Type"')
-            states.append(_TopicState(name, type_name, message_definition(type_name)))
-
-        self.path = default_output_path(output)
-        self.writer = Rosbag2McapWriter(self.path, chunk_size=chunk_size,
-                                        library='panto_sim recorder')
-        self._run_info = {}
-        self._last_sim_ns = 0
-        self._received = 0
-        self._t_first = None
-        self._t_last = None
-        self._lock = threading.Lock()
+            types[name] = (import_message_type(type_name), type_name)
+        self.queue_depth = depth
+        self.stop_requested = None
+        self.failure = None
         self._closed = False
-        self._batch = BATCH_TAKE
-        self._write_run_metadata(feedforward)
-
-        # -- QoS
-        self._qos = {}
-        for state in states:
-            if state.name == RUN_INFO_TOPIC:
-                qos = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
-                                 reliability=ReliabilityPolicy.RELIABLE,
-                                 durability=DurabilityPolicy.TRANSIENT_LOCAL)
-            else:
-                qos = QoSProfile(depth=depth, history=HistoryPolicy.KEEP_LAST,
-                                 reliability=ReliabilityPolicy.RELIABLE,
-                                 durability=DurabilityPolicy.VOLATILE)
-            self._qos[state.name] = qos
-
-        # -- subscriptions
-        self._states = {}
-        for state in states:
-            msg_type = import_message_type(state.type_name)
-            state.subscription = self.create_subscription(
-                msg_type, state.name, self._callback(state), self._qos[state.name], raw=True)
-            self._states[state.name] = state
-
-        # -- timers (steady clock: independent of simulation time)
-        self.create_timer(flush_period, self._flush,
-                          clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self._t_first = self._t_last = None
+        self._last_progress = 0.0
+        self.session = RecordingSession(
+            default_output_path(output),
+            {name: (type_name, message_definition(type_name))
+             for name, (_, type_name) in types.items()},
+            self._offered_qos, controller=controller, feedforward_file=feedforward,
+            chunk_size=chunk_size, attachment_limit=limit)
+        for note in self.session.notes:
+            self.get_logger().warning(note)
+        self.progress = None
+        if pace and self.session.plant:
+            self.progress = ProgressPublisher(self, f'{self.get_fully_qualified_name()}#'
+                                                    f'{os.getpid()}')
+        self.subscriptions_by_topic = {
+            name: self.create_subscription(
+                msg_type, name, self._callback(name),
+                profile(panto_topics.recorder_qos(name, depth)), raw=True)
+            for name, (msg_type, _) in types.items()}
+        steady = Clock(clock_type=ClockType.STEADY_TIME)  # independent of simulation time
+        self.create_timer(flush_period, self._flush, clock=steady)
+        self.create_timer(2.5 * PROGRESS_PERIOD, self._publish_progress, clock=steady)
         self.get_logger().info(
-            f'recording {len(states)} topics to {self.path} '
-            f'({self.writer.compression or "uncompressed"} chunks): '
-            f'{", ".join(s.name for s in states)}')
+            f'recording {len(types)} topics to {self.path} '
+            f'({self.session.writer.compression or "uncompressed"} chunks, queue '
+            f'{"keep all" if depth == 0 else f"keep last {depth}"}): {", ".join(types)}')
 
-    # -- metadata -------------------------------------------------------------------------
-    def _write_run_metadata(self, feedforward: bytes | None) -> None:
-        """``panto_run`` metadata (written again, complete, when run_info arrives)."""
-        values = {'controller': self.controller, 'feedforward_file': self.feedforward_file,
-                  'recorder_started': datetime.datetime.now().isoformat(timespec='seconds')}
-        if feedforward is not None:
-            values['feedforward_sha256'] = sha256_file(self.feedforward_file)
-            values['feedforward_attachment'] = os.path.basename(self.feedforward_file)
-            self.writer.add_attachment(os.path.basename(self.feedforward_file), feedforward,
-                                       media_type='text/csv')
-        values.update(self._run_info)
-        self.writer.add_run_metadata(values, name=RUN_METADATA)
-        self.writer.custom_data.update({f'panto.{k}': v for k, v in values.items()
-                                        if k in ('controller', 'mode', 'params_digest')})
-
-    def _on_run_info(self, data: bytes) -> None:
-        from rclpy.serialization import deserialize_message
-        from std_msgs.msg import String
-
-        try:
-            info = json.loads(deserialize_message(data, String).data)
-        except (ValueError, TypeError) as exc:
-            self.get_logger().warning(f'{RUN_INFO_TOPIC}: not JSON ({exc}); stored as is')
-            return
-        if not isinstance(info, dict):
-            return
-        self._run_info = {'run_info': json.dumps(info, sort_keys=True)}
-        for key in ('parameters', 'params_digest', 'mode', 'dt', 'duration', 'steps'):
-            if key in info:
-                self._run_info[key] = info[key]
-        self._write_run_metadata(None)
-        self.writer.flush()
+    @property
+    def path(self) -> str:
+        return self.session.path
 
     # -- hot path -------------------------------------------------------------------------
-    def _callback(self, state: _TopicState):
-        """The subscription callback of one topic.
+    def _callback(self, name: str):
+        """The subscription callback of one topic (message and its info: the publisher's
+        sequence number is checked for jumps).
 
         After the message handed over by the executor, the callback takes every further
         message already queued on the same subscription (one executor wake-up per burst
         instead of per message: the executor's per-callback cost dominates at kHz rates).
         """
-        writer = self.writer
-        run_info = state.name == RUN_INFO_TOPIC
+        record = self.session.record
+        run_info = name == panto_topics.RUN_INFO_TOPIC
 
-        def record(data):
-            stamp = cdr_stamp_ns(data) if state.stamped else None
-            if stamp is None or stamp >= WALL_CLOCK_STAMP_NS or stamp < 0:
-                stamp = self._last_sim_ns
-            elif stamp > self._last_sim_ns:
-                self._last_sim_ns = stamp
-            topic = state.topic
-            if topic is None:
-                topic = state.topic = writer.add_topic(
-                    state.name, state.type_name, self._offered_qos(state.name),
-                    definition=state.definition)
-            writer.write(topic, data, stamp, topic.count + 1)
-            self._received += 1
-            if run_info:
-                self._on_run_info(data)
-
-        def on_message(data):
-            with self._lock:
-                if self._closed:
-                    return
-                now = time.monotonic()
-                if self._t_first is None:
-                    self._t_first = now
-                record(data)
-                handle = state.subscription.handle
-                msg_type = state.subscription.msg_type
-                for _ in range(self._batch):
-                    with handle:
-                        taken = handle.take_message(msg_type, True)
+        def on_message(data, info):
+            if self._closed:
+                return
+            if self._t_first is None:
+                self._t_first = time.monotonic()
+            subscription = self.subscriptions_by_topic[name]
+            try:
+                record(name, data, info.get('publication_sequence_number'))
+                if run_info:
+                    self._on_run_info(data)
+                for _ in range(BATCH_TAKE):
+                    with subscription.handle:
+                        taken = subscription.handle.take_message(subscription.msg_type, True)
                     if taken is None:
                         break
-                    record(taken[0])
-                self._t_last = time.monotonic()
+                    record(name, taken[0], taken[1].get('publication_sequence_number'))
+            except StorageError as exc:
+                self._fail(exc)
+                return
+            self._t_last = time.monotonic()
+            if self._t_last - self._last_progress >= PROGRESS_PERIOD:
+                self._publish_progress()
 
         return on_message
+
+    def _on_run_info(self, data: bytes) -> None:
+        from rclpy.serialization import deserialize_message
+        from std_msgs.msg import String
+
+        warning = self.session.on_run_info(deserialize_message(data, String).data)
+        if warning:
+            self.get_logger().warning(warning)
+
+    def _publish_progress(self) -> None:
+        if self.progress is not None and not self._closed:
+            self._last_progress = time.monotonic()
+            self.progress.publish(self.session.progress())
 
     def _offered_qos(self, name: str) -> list:
         try:
             infos = self.get_publishers_info_by_topic(name)
         except Exception:  # noqa: BLE001 - graph query failed: documented default
             infos = []
-        profiles = [qos_to_dict(info.qos_profile) for info in infos]
-        return profiles or [DEFAULT_OFFERED.get(name, qos_dict())]
+        return [qos_to_dict(info.qos_profile) for info in infos] or [offered_profile(name)]
 
     def _flush(self) -> None:
-        with self._lock:
-            if not self._closed:
-                self.writer.flush()
+        if not self._closed:
+            try:
+                self.session.writer.flush()
+            except StorageError as exc:
+                self._fail(exc)
 
-    # -- shutdown -------------------------------------------------------------------------
-    @property
-    def received(self) -> int:
-        return self._received
+    def _fail(self, exc: StorageError) -> None:
+        """The file cannot be written: stop recording, say so in one line, exit 1."""
+        self.failure = exc
+        self._closed = True
+        self.session.writer.abort()
+        if self.progress is not None:
+            self.progress.done()
+        self.stop_requested = 'storage error'
+        print(f'[recorder] error: {exc}; recording stopped at t = '
+              f'{self.session.last_sim_ns * 1e-9:.6f} s, the file lacks its summary '
+              f'(recover it on a disk with space: panto recover {self.path} -o FIXED.mcap)',
+              file=sys.stderr, flush=True)
+
+    # -- the run --------------------------------------------------------------------------
+    def record(self) -> int:
+        """Record until SIGINT/SIGTERM (or a storage error); drain, close; the exit code."""
+        executor = SingleThreadedExecutor()
+        executor.add_node(self)
+        try:
+            while not self.stop_requested:
+                executor.spin_once(timeout_sec=0.1)
+            if self.failure is None:
+                self.drain(executor)
+        finally:
+            executor.remove_node(self)
+        if self.failure is not None:
+            return 1
+        return 0 if self.finish() is not None else 1
 
     def drain(self, executor, idle: float = DRAIN_IDLE, limit: float = DRAIN_MAX) -> int:
         """Spin until no message arrived for ``idle`` s (at most ``limit`` s)."""
         start = time.monotonic()
-        before = self._received
-        last_count, last_change = self._received, time.monotonic()
-        while time.monotonic() - start < limit:
+        before = last_count = self.session.received
+        last_change = start
+        while time.monotonic() - start < limit and self.failure is None:
             executor.spin_once(timeout_sec=0.02)
-            if self._received != last_count:
-                last_count, last_change = self._received, time.monotonic()
+            if self.session.received != last_count:
+                last_count, last_change = self.session.received, time.monotonic()
             elif time.monotonic() - last_change >= idle:
                 break
-        return self._received - before
+        return self.session.received - before
 
-    def finish(self) -> dict:
-        """Finalize the file (summary, rosbag2 metadata); log and return counts per topic."""
-        with self._lock:
-            if self._closed:
-                return self.writer.counts()
-            self._closed = True
-            for state in self._states.values():
-                if state.topic is None:  # keep subscribed topics visible, with 0 messages
-                    state.topic = self.writer.add_topic(
-                        state.name, state.type_name, self._offered_qos(state.name),
-                        definition=state.definition)
-            self.writer.close()
-        counts = self.writer.counts()
-        size = os.path.getsize(self.path)
+    def finish(self) -> dict | None:
+        """Finalize the file; log counts, size, rate and the step check (None on failure)."""
+        if self._closed:
+            return None
+        self._closed = True
+        if self.progress is not None:
+            self.progress.done()
+        dropped = '' if self.queue_depth == 0 else (
+            f'keep-last queue of {self.queue_depth}: overwritten messages show as gaps')
+        try:
+            summary = self.session.close(dropped if self._incomplete() else '')
+        except StorageError as exc:
+            self._closed = False
+            self._fail(exc)
+            return None
+        counts = self.session.writer.counts()
         span = (self._t_last - self._t_first) if self._t_first is not None else 0.0
-        rate = self._received / span if span > 0 else 0.0
-        rss = peak_rss_mib()
+        rate = self.session.received / span if span > 0 else 0.0
         detail = ', '.join(f'{name}: {n}' for name, n in counts.items())
         self.get_logger().info(
             f'closed {self.path}: {sum(counts.values())} messages ({detail}); '
-            f'{size} bytes; {rate:.0f} msg/s over {span:.2f} s; peak RSS {rss:.1f} MiB')
-        return counts
+            f'{os.path.getsize(self.path)} bytes; {rate:.0f} msg/s over {span:.2f} s; peak '
+            f'RSS {peak_rss_mib():.1f} MiB')
+        self._log_integrity(summary)
+        return summary
+
+    def _incomplete(self) -> bool:
+        return not self.session.integrity().get('complete', True)
+
+    def _log_integrity(self, summary: dict) -> None:
+        if summary.get('checked') is False:
+            self.get_logger().warning(f'{self.path}: {summary["reason"]}')
+        elif summary['complete']:
+            self.get_logger().info(f'{self.path}: every step recorded on '
+                                   f'{", ".join(summary["topics"]) or "no stream topic"}')
+        else:
+            for line in describe(summary):
+                self.get_logger().warning(f'{self.path}: recording incomplete: {line}')
+
+    def close(self) -> None:
+        """On any exit: finish the file if the run loop did not (e.g. an exception)."""
+        if not self._closed:
+            self.finish()
 
 
 def main(args=None):
     """Entry point ``ros2 run panto_sim recorder``."""
-    from rclpy.signals import SignalHandlerOptions
-
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    stop = threading.Event()
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda *_: stop.set())
-    node = None
-    executor = None
-    code = 0
-    try:
-        node = RecorderNode()
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
-        while not stop.is_set() and rclpy.ok():
-            executor.spin_once(timeout_sec=0.1)
-        node.drain(executor)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except RecordingError as exc:
-        print(f'recorder: error: {exc}', file=sys.stderr)
-        code = 2
-    finally:
-        if node is not None:
-            node.finish()
-            if executor is not None:
-                executor.remove_node(node)
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return code
+    run_node(RecorderNode, 'recorder', run=RecorderNode.record,
+             startup_errors=(RecordingError, ValueError), on_exit=RecorderNode.close,
+             args=args)
 
 
 if __name__ == '__main__':
-    sys.exit(main())
+    main()
