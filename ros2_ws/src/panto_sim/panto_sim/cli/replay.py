@@ -1,9 +1,12 @@
 """``panto replay RUN.mcap``: republish a recorded run with its timing (like ros2 bag play).
 
-Runs the ``panto_sim replay`` node in this process; see :mod:`panto_sim.replay_node`.
+Runs the ``panto_sim replay`` node in this process; see :mod:`panto_sim.nodes.replay`. A
+file that cannot be replayed is one line ``panto replay: error: ...`` (exit code 2).
 """
 
 from __future__ import annotations
+
+from panto_sim.cli.common import CliError
 
 NAME = 'replay'
 ORDER = 50
@@ -28,6 +31,10 @@ def register(subparsers):
     return parser
 
 
+def _raise(name, exc):
+    raise CliError(str(exc)) from None
+
+
 def run(args):
     from panto_sim.nodes.replay import run_replay
 
@@ -36,4 +43,4 @@ def run(args):
                  'wait_for_subscribers': int(args.wait_for_subscribers)}
     if args.topics:
         overrides['topics'] = list(args.topics)
-    return run_replay(None, **overrides)
+    return run_replay(None, report=_raise, **overrides)

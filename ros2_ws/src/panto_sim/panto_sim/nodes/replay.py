@@ -7,41 +7,41 @@ Usage::
 
 The recorded serialized messages are published as they are (no re-serialization), in
 log-time (= simulation-time) order, with the QoS the recording stored for each topic
-(reliability and durability of the first offered profile; depth as recorded, or 1000 when the
-graph reported none).  Message i is published at wall time ``t0 + (t_i - t_first) / rate``.
-With ``clock`` the node publishes ``/clock`` (``rosgraph_msgs/Clock``) with each new message
-time before the messages of that time, so nodes with ``use_sim_time`` follow the replay
-(like ``ros2 bag play --clock``); a recorded ``/clock`` is then not replayed.
+(reliability and durability of the first offered profile; depth as recorded, or panto's
+default for the topic when the graph reported none).  Message i is published at wall time
+``t0 + (t_i - t_first) / rate``. With ``clock`` the node publishes ``/clock``
+(``rosgraph_msgs/Clock``) with each new message time before the messages of that time, so
+nodes with ``use_sim_time`` follow the replay (like ``ros2 bag play --clock``); a recorded ``/clock`` is then not replayed.
 """
 
 from __future__ import annotations
 
-import signal
-import sys
-import threading
 import time
 
-import rclpy
-from rclpy.executors import ExternalShutdownException
+from rcl_interfaces.msg import ParameterDescriptor, ParameterType
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from rcl_interfaces.msg import ParameterDescriptor, ParameterType
 
-from panto_sim.recording.reader import RunFileError, open_run
-from panto_sim.recording.writer import parse_qos_profiles
-from panto_sim.ros.node_main import flush_publishers
 from panto_sim.nodes.recorder import import_message_type
+from panto_sim.recording.definitions import RecordingError
+from panto_sim.recording.qos import offered_profile, parse_qos_profiles
+from panto_sim.recording.reader import RunFileError, open_run
+from panto_sim.ros.node_main import flush_publishers, print_error, run_node
+from panto_sim.ros.qos import CLOCK_QOS
 
-DEFAULT_DEPTH = 1000
 SPIN_SLICE = 0.002  # [s] longest sleep between checks of the schedule
 BUSY_WAIT = 0.0005  # [s] before a message's time, the player stops sleeping and polls
 
 
-def replay_qos(offered_yaml: str) -> QoSProfile:
+def replay_qos(offered_yaml: str, topic: str = '') -> QoSProfile:
     """Publisher QoS for a topic from its recorded ``offered_qos_profiles``."""
     profiles = parse_qos_profiles(offered_yaml)
     first = profiles[0] if profiles else {}
-    depth = int(first.get('depth') or 0) or DEFAULT_DEPTH
+    try:
+        depth = int(first.get('depth') or 0)
+    except (TypeError, ValueError):
+        depth = 0
+    depth = depth or offered_profile(topic)['depth']
     reliability = (ReliabilityPolicy.BEST_EFFORT if first.get('reliability') == 'best_effort'
                    else ReliabilityPolicy.RELIABLE)
     durability = (DurabilityPolicy.TRANSIENT_LOCAL
@@ -99,46 +99,48 @@ class ReplayNode(Node):
         self.publishers_by_topic = {}
         for topic in topics:
             channel = self.run_file.channels[topic]
-            msg_type = import_message_type(self.run_file.topic_type(topic))
-            qos = replay_qos(channel.metadata.get('offered_qos_profiles', ''))
+            try:
+                msg_type = import_message_type(self.run_file.topic_type(topic))
+            except RecordingError as exc:
+                raise RunFileError(f'{path}: topic {topic} cannot be replayed: {exc}') from None
+            qos = replay_qos(channel.metadata.get('offered_qos_profiles', ''), topic)
             self.publishers_by_topic[topic] = self.create_publisher(msg_type, topic, qos)
         self.clock_publisher = None
+        self.stop_requested = None
         if self.publish_clock:
             from rosgraph_msgs.msg import Clock
 
-            self.clock_publisher = self.create_publisher(Clock, '/clock', QoSProfile(
-                depth=10, history=HistoryPolicy.KEEP_LAST,
-                reliability=ReliabilityPolicy.RELIABLE))
+            self.clock_publisher = self.create_publisher(Clock, '/clock', CLOCK_QOS)
         self.published = {t: 0 for t in topics}
         self.get_logger().info(
             f'replaying {path} at rate {self.rate:g}'
             f'{" with /clock" if self.publish_clock else ""}: {", ".join(topics)}')
 
-    def _wait(self, stop: threading.Event) -> None:
+    def _wait(self) -> None:
         pubs = list(self.publishers_by_topic.values())
         if self.clock_publisher is not None:
             pubs.append(self.clock_publisher)
         deadline = time.monotonic() + 30.0
-        while self.wait_for > 0 and not stop.is_set() and time.monotonic() < deadline:
+        while self.wait_for > 0 and not self.stop_requested and time.monotonic() < deadline:
             if all(p.get_subscription_count() >= self.wait_for for p in pubs):
                 break
             time.sleep(0.05)
         end = time.monotonic() + self.delay
-        while not stop.is_set() and time.monotonic() < end:
+        while not self.stop_requested and time.monotonic() < end:
             time.sleep(0.01)
 
-    def play(self, stop: threading.Event) -> int:
-        """Publish every selected message on schedule; returns the number published."""
+    def play(self) -> int:
+        """Publish every selected message on schedule (until SIGINT/SIGTERM); exit code 0."""
         from builtin_interfaces.msg import Time
         from rosgraph_msgs.msg import Clock
 
-        self._wait(stop)
+        self._wait()
         total = 0
         t_first = None
         wall0 = time.monotonic()
         last_clock = None
         for topic, log_time, data in self.run_file.raw_messages(self.topics):
-            if stop.is_set():
+            if self.stop_requested:
                 break
             if t_first is None:
                 t_first = log_time
@@ -146,7 +148,7 @@ class ReplayNode(Node):
             target = wall0 + (log_time - t_first) * 1e-9 / self.rate
             while True:  # sleep, then spin the last BUSY_WAIT for a precise start
                 remaining = target - time.monotonic()
-                if remaining <= 0 or stop.is_set():
+                if remaining <= 0 or self.stop_requested:
                     break
                 if remaining > BUSY_WAIT:
                     time.sleep(min(remaining - BUSY_WAIT, SPIN_SLICE))
@@ -161,38 +163,25 @@ class ReplayNode(Node):
         detail = ', '.join(f'{t}: {n}' for t, n in self.published.items())
         self.get_logger().info(f'replayed {total} messages in {time.monotonic() - wall0:.2f} '
                                f's ({detail})')
-        return total
+        return 0
 
 
-def run_replay(args=None, **overrides) -> int:
-    """Initialize rclpy, replay (parameters from ``--ros-args`` and/or ``overrides``)."""
-    from rclpy.signals import SignalHandlerOptions
+#: Problems that end the replay with one line (the file, its topics and types).
+ERRORS = (RunFileError, RecordingError, ValueError)
 
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    stop = threading.Event()
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda *_: stop.set())
-    node = None
-    code = 0
-    try:
-        node = ReplayNode(**overrides)
-        node.play(stop)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except RunFileError as exc:
-        print(f'replay: error: {exc}', file=sys.stderr)
-        code = 2
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return code
+
+def run_replay(args=None, report=print_error, **overrides) -> int:
+    """Replay in this process (parameters from ``--ros-args`` and/or ``overrides``); returns
+    the exit code. ``report(name, exc)`` receives a problem with the file (default: one line
+    ``[replay] error: ...`` on stderr)."""
+    return run_node(lambda: ReplayNode(**overrides), 'replay', run=ReplayNode.play,
+                    startup_errors=ERRORS, args=args, exit=False, report=report)
 
 
 def main(args=None):
     """Entry point ``ros2 run panto_sim replay``."""
-    return run_replay(args)
+    run_node(ReplayNode, 'replay', run=ReplayNode.play, startup_errors=ERRORS, args=args)
 
 
 if __name__ == '__main__':
-    sys.exit(main())
+    main()
