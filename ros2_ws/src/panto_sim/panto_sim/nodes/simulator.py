@@ -36,7 +36,8 @@ from std_msgs.msg import String
 from panto_sim.hil import core as hil_core
 from panto_sim.hil.core import (CommandGate, RunStats, StepBuffer, stamp_of_step, step_of_stamp)
 from panto_sim.model.integrator import Integrator, SimulationError
-from panto_sim.ros.node_main import FLUSH_TIMEOUT, flush_publishers, run_node
+from panto_sim.ros.node_main import flush_publishers, run_node
+from panto_sim.ros.recorder_gate import RecorderBackpressure
 from panto_sim.ros.qos import (CLOCK_QOS, CLOCK_TOPIC, COMMAND_TOPIC, CONTACT_FORCE_TOPIC,
                   DIAGNOSTICS_QOS, DIAGNOSTICS_TOPIC, LATCHED_QOS, RUN_INFO_TOPIC,
                   STATE_TOPIC, STREAM_QOS, SUPPORT_TOPIC)
@@ -155,6 +156,7 @@ class SimulatorNode(Node):
         self.create_subscription(CatenaryState, SUPPORT_TOPIC, self._on_support, STREAM_QOS)
         self.create_subscription(ActuatorCommand, COMMAND_TOPIC, self._on_command,
                                  STREAM_QOS)
+        self.recorders = RecorderBackpressure(self, self.dt)   # lockstep: never outrun them
         self.executor_ = EventsExecutor()
         self.executor_.add_node(self)
         self.get_logger().info(
@@ -449,6 +451,8 @@ class SimulatorNode(Node):
                 deadline = anchor_wall + (k - anchor_step) * self.dt / self._pace_factor
                 if realtime:
                     self._pace(deadline)
+                else:
+                    self.recorders.wait(k, self._spin_until)
                 if not (primed and k == 0):
                     self._publish_clock(k)
                 if k < self.steps:
@@ -509,11 +513,9 @@ class SimulatorNode(Node):
 
         Samples a subscriber has not taken yet vanish with this process (Fast DDS may deliver
         them from the writer's shared memory), so a recorder that is a little behind would
-        lose the tail of the run. Bounded by FLUSH_TIMEOUT per publisher.
+        lose the tail of the run. Bounded by node_main.FLUSH_TIMEOUT.
         """
-        if not flush_publishers(self):
-            self.get_logger().warn('not every subscriber acknowledged the last messages '
-                                   f'within {FLUSH_TIMEOUT:g} s')
+        flush_publishers(self)               # warns, naming topics and subscribers, if not
         end = time.monotonic() + 0.1
         while time.monotonic() < end:
             self.executor_.spin_once(timeout_sec=0.05)
