@@ -3,7 +3,9 @@
 Prints mean, standard deviation (population), min, max, mean -/+ 3 sigma and the share of
 time with F >= 0 of the recorded contact force; with a baseline (the uncontrolled run) also
 the changes of the paper's eq. (93) next to the paper's Table 2.  Writes PNG plots of F(t)
-and of its histogram next to RUN.mcap.  Exit code 2 on a bad file.
+and of its histogram next to RUN.mcap (checked for writability first).  A recording with
+missing steps is reported (one warning line per topic; the statistics then cover the
+recorded samples only).  Exit code 2 on a bad file.
 """
 
 from __future__ import annotations
@@ -30,31 +32,48 @@ def _label(run_file, default):
     return f'{default} ({controller})' if controller else default
 
 
-def run(args):
-    from panto_sim.recording.reader import RunFileError, open_run
-    from panto_sim.report.stats import (force_stats, format_comparison, format_stats, plot_stem,
-                             write_plots)
+def _load(path, label):
+    """(contact force series, plot label, warning lines) of one recording."""
+    from panto_sim.recording.integrity import gap_report
+    from panto_sim.recording.reader import open_run
 
+    run_file = open_run(path)
+    force = run_file.contact_force()
+    warnings = [f'warning: {line}' for line in gap_report(run_file)]
+    if warnings:
+        warnings.append(f'warning: the statistics of {path} cover the recorded samples only')
+    return force, _label(run_file, label), warnings
+
+
+def run(args):
+    from panto_sim.cli.common import check_writable
+    from panto_sim.recording.reader import RunFileError
+    from panto_sim.report.stats import (force_stats, format_comparison, format_stats, plot_stem,
+                                        write_plots)
+
+    stem = plot_stem(args.run, args.baseline)
+    if not args.no_plots:
+        check_writable(f'{stem}_force.png', 'plot')
     try:
-        main_run = open_run(args.run)
-        force = main_run.contact_force()
-        baseline = open_run(args.baseline) if args.baseline else None
-        base_force = baseline.contact_force() if baseline is not None else None
+        force, label, warnings = _load(args.run, 'run')
+        if args.baseline:
+            base_force, base_label, base_warnings = _load(args.baseline, 'baseline')
+            warnings = base_warnings + warnings
     except RunFileError as exc:
         raise CliError(str(exc)) from None
     stats = force_stats(force['force'])
     lines = format_stats(f'{args.run}', stats)
-    runs = [(_label(main_run, 'run'), force['t'], force['force'])]
-    if baseline is not None:
+    runs = [(label, force['t'], force['force'])]
+    if args.baseline:
         base_stats = force_stats(base_force['force'])
         lines = format_stats(f'{args.baseline} (baseline)', base_stats) + lines
         lines += ['', 'eq. (93) against the baseline, next to the paper\'s Table 2:']
         lines += format_comparison(base_stats, stats)
-        runs.insert(0, (_label(baseline, 'baseline'), base_force['t'], base_force['force']))
-    print('\n'.join(lines))
+        runs.insert(0, (base_label, base_force['t'], base_force['force']))
+    print('\n'.join(warnings + lines))
     if not args.no_plots:
         try:
-            paths = write_plots(plot_stem(args.run, args.baseline), runs)
+            paths = write_plots(stem, runs)
         except OSError as exc:
             raise CliError(f'cannot write the plots: {exc}') from None
         print('plots: ' + ', '.join(paths))

@@ -1,7 +1,9 @@
 """``panto resimulate RUN.mcap``: re-run a recorded run offline and compare contact forces.
 
-See :mod:`panto_sim.recording.resimulate` for what is taken from the recording.  Exit code 1
-if max |dF| exceeds the tolerance (lockstep runs; default 1e-9 N), 2 on a bad file.
+See :mod:`panto_sim.recording.resimulate` for what is taken from the recording (the applied
+u of the recorded state; the steps where the sent command differs are reported). Exit code 1
+if max |dF| exceeds the tolerance (lockstep runs; default 1e-9 N) or the recording misses
+steps (never "OK" over missing steps), 2 on a bad file.
 """
 
 from __future__ import annotations
@@ -10,7 +12,7 @@ from panto_sim.cli.common import CliError
 
 NAME = 'resimulate'
 ORDER = 60
-HELP = 're-run a recorded run from its parameters and commands; compare the contact force'
+HELP = 're-run a recorded run from its parameters and applied u; compare the contact force'
 DEFAULT_TOLERANCE = 1e-9  # [N]
 
 
@@ -28,16 +30,22 @@ def run(args):
     from panto_sim.recording.resimulate import resimulate
 
     try:
-        max_delta, compared, mode, notes = resimulate(args.run)
+        result = resimulate(args.run)
     except RunFileError as exc:
         raise CliError(str(exc)) from None
-    print(f'resimulated {args.run} ({mode}): {compared} steps compared; '
-          f'max |dF| = {max_delta:.3e} N (tolerance {args.tolerance:g} N)')
-    for note in notes:
+    print(f'resimulated {args.run} ({result.mode}): {result.compared} steps compared; '
+          f'max |dF| = {result.max_delta:.3e} N (tolerance {args.tolerance:g} N)')
+    for note in result.notes:
         print(f'  {note}')
-    if max_delta > args.tolerance:
+    for line in result.missing:
+        print(f'  missing: {line}')
+    if result.max_delta > args.tolerance:
         raise CliError('FAILED: the recorded contact force is not reproduced'
-                       + ('' if mode == 'lockstep' else f' (a {mode} run is not expected to be '
-                          f'bit-reproducible)'), code=1)
+                       + ('' if result.mode == 'lockstep' else f' (a {result.mode} run is not '
+                          f'expected to be bit-reproducible)'), code=1)
+    if result.missing:
+        raise CliError(f'FAILED: the recording misses steps ({len(result.missing)} line(s) '
+                       f'above): the recorded run is not reproduced where nothing was '
+                       f'recorded', code=1)
     print('OK: the recording is reproduced')
     return 0

@@ -1,7 +1,7 @@
 """``panto rrd RUN.mcap -o RUN.rrd [--compare OTHER.mcap]``: render a run for Rerun.
 
 Headless (no viewer): the time series and the animated mechanism of the run on the
-``sim_time`` timeline, with a default blueprint; see :mod:`panto_sim.rrd_render`.  Open the
+``sim_time`` timeline, with a default blueprint; see :mod:`panto_sim.report.rrd`.  Open the
 result with ``rerun RUN.rrd``; check it with ``rerun rrd verify RUN.rrd``.
 """
 
@@ -28,14 +28,18 @@ def register(subparsers):
 def run(args):
     import os
 
+    from panto_sim.cli.common import check_writable
     from panto_sim.recording.reader import RunFileError
     from panto_sim.report.rrd import render
 
     output = args.output or os.path.splitext(args.run)[0] + '.rrd'
+    check_writable(output, 'output')
     try:
         summary = render(args.run, output, args.compare)
     except RunFileError as exc:
         raise CliError(str(exc)) from None
+    except OSError as exc:
+        raise CliError(f'cannot write {output}: {exc.strerror or exc}') from None
     frames = ', '.join(f'{k}: {n} steps' for k, n in summary['frames'].items())
     missing = [k for k, ok in summary['mechanism'].items() if not ok]
     print(f'wrote {output} ({os.path.getsize(output)} bytes; {frames}; '
