@@ -157,8 +157,12 @@ class Rosbag2McapWriter:
             self._writer.start(profile=PROFILE, library=library)
             self._stream.flush()
         except OSError as exc:
-            if self._stream is not None:
-                self._stream.close()
+            if self._stream is not None:        # nothing useful was written: no file left
+                try:
+                    self._stream.close()
+                except OSError:
+                    pass
+                os.remove(path)
             raise storage_error(path, exc) from None
         self._schemas = {}
         self.topics = {}
