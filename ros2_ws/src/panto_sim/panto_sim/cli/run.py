@@ -86,4 +86,22 @@ def run(args):
     print(f'panto run: done in {result.wall_time:.2f} s wall (ROS_DOMAIN_ID '
           f'{result.domain_id}); logs in {result.log_dir}'
           + (f'; recording {result.recording}' if result.recording else ''))
+    if result.recording:
+        check_recording(result.recording)
     return 0
+
+
+def check_recording(path):
+    """Warn about every missing step of the finished recording; CliError (1) if any."""
+    import sys
+
+    from panto_sim.recording.integrity import gap_report
+    from panto_sim.recording.reader import RunFileError
+    try:
+        lines = gap_report(path)
+    except RunFileError as exc:
+        raise CliError(f'the recording is unusable: {exc}', code=1) from None
+    for line in lines:
+        print(f'panto run: warning: {line}', file=sys.stderr)
+    if lines:
+        raise CliError(f'the recording {path} is incomplete (see the warnings above)', code=1)

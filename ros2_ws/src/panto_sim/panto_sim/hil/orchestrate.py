@@ -214,6 +214,16 @@ def build_commands(cfg: RunConfig, log_dir: str) -> list:
     return nodes, recording
 
 
+def _recorder_failed(node: NodeProcess, cfg: RunConfig, echo):
+    """A recorder that exits non-zero fails the run: lockstep stops at once (returns the
+    node as the failure); realtime is told at once and fails at the end (returns None)."""
+    if cfg.mode == 'lockstep':
+        return node
+    echo(f'panto run: warning: the recording stopped, the run goes on unrecorded: '
+         f'{node.error_line()}')
+    return None
+
+
 def stop_process(proc: subprocess.Popen, grace=SHUTDOWN_GRACE) -> int:
     """SIGINT, then SIGTERM, then SIGKILL the process group; returns the exit code."""
     for sig, wait in ((signal.SIGINT, grace[0]), (signal.SIGTERM, grace[1]),
@@ -264,7 +274,9 @@ def run(cfg: RunConfig, echo=print) -> RunResult:
                 code = node.proc.poll()
                 if code is not None and node.name not in codes:
                     codes[node.name] = code
-                    if running:      # the simulator's timeout policy handles a lost peer
+                    if node.name == 'recorder' and code != 0:    # cannot record (disk full)
+                        failure = _recorder_failed(node, cfg, echo) or failure
+                    elif running:    # the simulator's timeout policy handles a lost peer
                         lost.append(node.name)
                         echo(f'panto run: warning: node {node.name} exited with code {code} '
                              f'during the run; the simulator applies its timeout policy')
