@@ -25,6 +25,22 @@ def register(subparsers):
     return parser
 
 
+def probe_create(path):
+    """Create ``path`` (and remove it again if it was not there): refuses, before any work,
+    places that pass the permission check but take no file (``/proc``, a full disk)."""
+    import os
+
+    existed = os.path.exists(path)
+    try:
+        os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+        with open(path, 'ab'):
+            pass
+    except OSError as exc:
+        raise CliError(f'output {path}: cannot be created: {exc.strerror or exc}') from None
+    if not existed:
+        os.remove(path)
+
+
 def run(args):
     import os
 
@@ -34,6 +50,7 @@ def run(args):
 
     output = args.output or os.path.splitext(args.run)[0] + '.rrd'
     check_writable(output, 'output')
+    probe_create(output)
     try:
         summary = render(args.run, output, args.compare)
     except RunFileError as exc:

@@ -155,7 +155,10 @@ def blueprint():
 
 
 def render(run_path: str, output: str, compare_path: str | None = None) -> dict:
-    """Render a recording (and an optional second one) to ``output``; returns a summary."""
+    """Render a recording (and an optional second one) to ``output``; returns a summary.
+
+    Raises RunFileError for an unusable recording, OSError when ``output`` cannot be written.
+    """
     import rerun as rr
 
     from panto_sim.recording.reader import RunFileError, open_run
@@ -175,7 +178,11 @@ def render(run_path: str, output: str, compare_path: str | None = None) -> dict:
     directory = os.path.dirname(os.path.abspath(output))
     os.makedirs(directory, exist_ok=True)
     rec = rr.RecordingStream('panto', recording_id=os.path.basename(output))
-    rr.save(output, default_blueprint=blueprint(), recording=rec)
+    try:
+        rr.save(output, default_blueprint=blueprint(), recording=rec)
+    except RuntimeError as exc:            # rerun reports a file it cannot create this way
+        rr.disconnect(recording=rec)
+        raise OSError(str(exc)) from None
     entities = []
     for label, name, data, params in loaded:
         entities += _log_run(rec, label, name, data, params)
