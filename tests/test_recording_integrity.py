@@ -133,10 +133,12 @@ def test_session_reports_lost_steps_in_file_and_log(tmp_path):
     checked = check_run(run)
     assert checked['topics']['/contact_force']['missing'] == 10
     assert checked['topics']['/pantograph/state']['missing'] == 0
-    lines = gap_report(run)
-    assert len(lines) == 2, lines                        # the file's and the recorder's
-    assert '10 of 501 steps missing in 1 gap(s) (steps 200-209)' in lines[0]
-    assert 'recorder: /contact_force: 10 message(s) published but not recorded' in lines[1]
+    lines = gap_report(run)                # the file's step check, the recorder's numbers
+    assert len(lines) == 2, lines
+    assert any('/contact_force: 10 of 501 steps missing in 1 gap(s) (steps 200-209)' in line
+               for line in lines), lines
+    assert any('/contact_force: 10 message(s) published but not recorded' in line
+               for line in lines), lines
 
 
 def test_session_complete_recording_and_stamps_without_index(tmp_path):

@@ -159,8 +159,12 @@ def describe(summary: dict) -> list:
     return lines
 
 
-def check_run(run_file) -> dict | None:
-    """The integrity summary of a recording from its own messages (None without dt)."""
+def check_run(run_file, lost: dict | None = None) -> dict | None:
+    """The integrity summary of a recording from its own messages (None without dt).
+
+    ``lost``: the recorder's publisher-sequence check per topic (see :func:`summarize`),
+    which the file itself cannot tell.
+    """
     try:
         params = run_file.parameters()
     except Exception:  # noqa: BLE001 - RunFileError: no parameters, no step grid
@@ -169,7 +173,7 @@ def check_run(run_file) -> dict | None:
     stamps = run_file.stamps(topics)
     sequences = {t: StepSequence(step_of_stamp(s, params.dt) for s in stamps.get(t, ()))
                  for t in topics}
-    return summarize(sequences, params.steps)
+    return summarize(sequences, params.steps, lost)
 
 
 def recorded_summary(run_file) -> dict | None:
@@ -194,12 +198,14 @@ def gap_report(path_or_run) -> list:
 
     run_file = open_run(path_or_run) if isinstance(path_or_run, str) else path_or_run
     lines = []
-    checked = check_run(run_file)
+    recorder = recorded_summary(run_file)
+    lost = {topic: entry.get('lost') for topic, entry in recorder['topics'].items()} \
+        if recorder and recorder.get('topics') else None
+    checked = check_run(run_file, lost)
     if checked is None:
         lines.append(f'{run_file.path}: step sequence not checked (no run parameters)')
     else:
         lines += [f'{run_file.path}: {line}' for line in describe(checked)]
-    recorder = recorded_summary(run_file)
     if recorder is not None:
         seen = set(lines)
         lines += [f'{run_file.path}: recorder: {line}' for line in describe(recorder)
