@@ -85,8 +85,8 @@ def flush_publishers(node, timeout: float = FLUSH_TIMEOUT, warn: bool = True) ->
     acknowledged (best-effort subscribers never acknowledge and are not waited for), at the
     latest after ``timeout`` s in all. Only then, with ``warn``, one warning names the
     topics and their subscribers whose acknowledgment is missing (e.g. a subscriber killed
-    but not yet noticed by DDS). A publisher reported once is not waited for again.
-    Returns True if every sample was acknowledged.
+    but not yet noticed by DDS). A publisher reported once is not waited for (nor reported)
+    again. Returns True if every sample was acknowledged.
     """
     deadline = time.monotonic() + timeout
     reported = getattr(node, '_panto_unacknowledged', set())
@@ -107,7 +107,7 @@ def flush_publishers(node, timeout: float = FLUSH_TIMEOUT, warn: bool = True) ->
                 f'after {timeout:g} s not acknowledged by every subscriber (their last '
                 f'messages may be lost): ' + '; '.join(
                     f'{topic} (subscribers: {_subscribers(node, topic)})' for topic in pending))
-    return not pending
+    return not pending and not reported
 
 
 def _subscribers(node, topic: str) -> str:
