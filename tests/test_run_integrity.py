@@ -41,6 +41,20 @@ def alive(pid):
         return False
 
 
+def holders(domain):
+    """The processes that have the domain's lock file open (for a failure message)."""
+    found = []
+    for pid in filter(str.isdigit, os.listdir('/proc')):
+        try:
+            fds = os.listdir(f'/proc/{pid}/fd')
+            if any(os.readlink(f'/proc/{pid}/fd/{fd}').endswith(f'/{domain}.lock')
+                   for fd in fds):
+                found.append(open(f'/proc/{pid}/cmdline').read().replace('\0', ' ')[:200])
+        except OSError:
+            continue
+    return found
+
+
 def wait_for_first_step(log, timeout=90):
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
@@ -103,7 +117,7 @@ def test_sigkill_of_panto_run_takes_its_nodes_along_and_keeps_the_lock_until_the
     assert not any(alive(p) for p in children), 'a node outlived its run'
     assert held_while_alive is None
     free = lock_domain(domain)
-    assert free is not None                         # released with the last node
+    assert free is not None, holders(domain)        # released with the last node
     free.close()
     from panto_sim.recording.reader import open_run
     run = open_run(str(tmp_path / 'killed.mcap'))   # the recorder finalized its file

@@ -62,6 +62,7 @@ class PlantIO(Protocol):
     def publish_run_info(self, info: dict) -> None: ...
     def input_publishers(self, what: str) -> list: ...  # node names; 'support', 'command'
     def state_subscribers(self) -> int: ...
+    def hold(self, k: int) -> None: ...          # lockstep: wait while a recorder is behind
     def log(self, level: str, text: str) -> None: ...         # 'info', 'warn', 'error'
 
 
@@ -438,6 +439,8 @@ class Plant:
             deadline = anchor_wall + (k - anchor_step) * self.dt / pace_factor
             if realtime:
                 self.pace(deadline)
+            else:
+                io.hold(k)
             if not (realtime and k == 0):            # t_0 was published when priming
                 io.publish_clock(k)
             if k < self.steps:
