@@ -55,6 +55,7 @@ def check_writable(path: str, what: str = 'output') -> str:
     path = os.path.abspath(path)
     if os.path.isdir(path):
         raise CliError(f'{what} {path}: is a directory')
+    _check_ancestors(os.path.dirname(path), what, path)
     existed = os.path.exists(path)
     try:
         os.makedirs(os.path.dirname(path), exist_ok=True)
@@ -67,6 +68,15 @@ def check_writable(path: str, what: str = 'output') -> str:
     return path
 
 
+def _check_ancestors(directory: str, what: str, path: str) -> None:
+    """The nearest existing ancestor of ``directory`` must be a directory."""
+    probe = directory
+    while not os.path.exists(probe) and os.path.dirname(probe) != probe:
+        probe = os.path.dirname(probe)
+    if not os.path.isdir(probe):
+        raise CliError(f'{what} {path}: {probe} is not a directory')
+
+
 def check_directory(path: str, what: str = 'output directory') -> str:
     """Refuse a directory that cannot be created or written in (absolute path)."""
     import tempfile
@@ -74,6 +84,7 @@ def check_directory(path: str, what: str = 'output directory') -> str:
     path = os.path.abspath(path)
     if os.path.exists(path) and not os.path.isdir(path):
         raise CliError(f'{what} {path}: exists and is not a directory')
+    _check_ancestors(path, what, path)
     try:
         os.makedirs(path, exist_ok=True)
         with tempfile.TemporaryFile(dir=path):
