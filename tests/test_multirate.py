@@ -241,6 +241,17 @@ def test_lockstep_node_set_holds_the_control_like_panto_simulate(tmp_path):
     assert np.array_equal(force['force'], table[:, 12])
     commands = recording.series('/pantograph/command')
     assert np.array_equal(commands['force'][:200], np.repeat(u, 4))
+    # panto report: the recorded 5 ms grid and the continuous record (re-simulated, <= 2 ms)
+    report = subprocess.run(panto + ['report', str(tmp_path / 'run.mcap'), '--no-plots'],
+                            capture_output=True, text=True, timeout=120)
+    assert report.returncode == 0, report.stderr
+    assert '201 samples on the recorded 5 ms grid' in report.stdout
+    assert 'samples on the continuous record (re-simulated at' in report.stdout
+    stds = [float(line.split()[-2]) for line in report.stdout.splitlines()
+            if line.strip().startswith('std F')]
+    params = load_parameters().replace(dt=0.005, duration=1.0)
+    assert stds[0] == pytest.approx(table[:, 12].std(), abs=1e-3)
+    assert stds[1] == pytest.approx(continuous_record(params, u, 0.02).stats.std, rel=5e-3)
     bad = subprocess.run(panto + ['run', '--controller', 'feedforward', '--dt', '0.015',
                                   '--duration', '0.3', '--feedforward', str(ff)],
                          capture_output=True, text=True, timeout=120)
@@ -301,3 +312,23 @@ def test_default_multirate_feedforward_meets_the_continuous_target(params):
     # the problem's own 5 ms figure is within 1 % of the continuous one (dt is converged)
     assert design.final['F_std'] == pytest.approx(design.continuous['controlled'].std,
                                                   rel=0.01)
+
+
+def test_every_table_names_its_grid_and_sits_next_to_the_paper():
+    """format_stats/format_table2 state the grid of each figure; eq. (93) has one sign (the
+    paper's own Table 2 means give its printed +1.036 % up to rounding)."""
+    from panto_sim.report.paper import PAPER_TABLE2, mean_change
+    from panto_sim.report.stats import force_stats, format_stats, format_table2, grid_phrase
+
+    rng = np.random.default_rng(4)
+    base = force_stats(rng.normal(-29.7, 15.0, 501), grid_phrase(0.02))
+    ctrl = force_stats(rng.normal(-29.9, 0.7, 501), grid_phrase(0.02))
+    assert format_stats('run', ctrl)[0] == 'run: 501 samples on the recorded 20 ms grid'
+    lines = format_table2([('nodes', base, ctrl), ('continuous', base, ctrl)])
+    assert lines[0] == '  nodes: the recorded 20 ms grid'
+    row = next(line for line in lines if line.startswith('lambda_F'))
+    ours = 100 * (base.std - ctrl.std) / base.std
+    assert row.split()[-3:] == [f'{ours:.3f}', f'{ours:.3f}', f'{PAPER_TABLE2["lambda_F"]:.3f}']
+    paper_mu = 100 * mean_change(PAPER_TABLE2['uncontrolled_mean'],
+                                 PAPER_TABLE2['controlled_mean'])
+    assert paper_mu == pytest.approx(PAPER_TABLE2['mu_F'], abs=2e-3)

@@ -373,6 +373,11 @@ def test_reference_result_meets_targets(params):
     assert res.cost == pytest.approx(J_PAPER, rel=1e-6)
     assert design.std_reduction >= 0.99
     assert design.mean_change > 0.0                    # mean moves toward F~ = -30 N
+    # the shipped optimum of the preset (the study's paper-grid comparison) is this one
+    from panto_control.ocp.config import paper_feedforward_file
+    shipped = read_feedforward(paper_feedforward_file())
+    assert shipped.metadata['final_cost'] == pytest.approx(J_PAPER, rel=1e-6)
+    assert np.max(np.abs(shipped.u - res.u)) <= 0.05
 
 
 @pytest.mark.slow

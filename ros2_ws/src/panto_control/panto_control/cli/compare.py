@@ -1,11 +1,13 @@
 """``panto compare``: uncontrolled vs feedforward-controlled runs, the paper's Tables 2-3, Figs.
 
 Simulates the model without control and with a feedforward file (default: the shipped
-reference ``panto_control/config/feedforward_reference.csv``) on the file's grid, prints the
-analogues of the paper's Table 2 (contact-force mean and standard deviation, eq. 93) next to
-the paper's values and of Table 3 (mean and standard deviation of every state variable), and
-writes PNG figures analogous to Figs. 3-11 (each coordinate, velocity and the contact force,
-(a) uncontrolled, (b) controlled) and Fig. 13 ((a) cost convergence, (b) u*(t)).
+reference ``panto_control/config/feedforward_reference.csv``) at the integration step the
+file was optimized for (its ``integration_dt``; else its control step), each control value
+held over its steps, and prints the analogues of the paper's Table 2 (contact-force mean and
+standard deviation, eq. 93) on that grid and on the continuous record (<= 2 ms) next to the
+paper's values, and of Table 3 (mean and standard deviation of every state variable); writes
+PNG figures analogous to Figs. 3-11 (each coordinate, velocity and the contact force, (a)
+uncontrolled, (b) controlled) and Fig. 13 ((a) cost convergence, (b) u*(t)).
 """
 
 from __future__ import annotations
@@ -14,7 +16,7 @@ import os
 import sys
 
 from panto_sim.cli.common import CliError, add_params
-from panto_sim.report.paper import PAPER_TABLE2, mean_change, std_reduction
+from panto_sim.report.paper import mean_change, std_reduction
 
 NAME = 'compare'
 ORDER = 96
@@ -32,8 +34,6 @@ STATE_FIGURES = (
     (9, 3, 'x', 'x (m)', 'Pan-head displacement'),
     (10, 7, 'x_dot', 'dx/dt (m/s)', 'Pan-head velocity'),
 )
-#: Refinement of the intersample check (same zero-order-hold u on a finer grid).
-FINE_FACTOR = 10
 
 
 def register(subparsers):
@@ -59,50 +59,50 @@ def _mean_percent(before, after):
     return 100.0 * mean_change(before, after)
 
 
+def simulation_step(feedforward) -> float:
+    """The integration step the file was optimized for (metadata ``integration_dt``), if it
+    divides the control step; else the control step [s]."""
+    from panto_sim.formats.feedforward import FeedforwardFileError
+
+    dt = feedforward.metadata.get('integration_dt')
+    try:
+        feedforward.substeps(float(dt))
+        return float(dt)
+    except (TypeError, ValueError, FeedforwardFileError):
+        return feedforward.dt
+
+
 def simulate_pair(feedforward, params):
-    """Uncontrolled and controlled Trajectory on the feedforward's grid and horizon."""
+    """Uncontrolled and controlled Trajectory at :func:`simulation_step` over the horizon."""
     from panto_sim.model.integrator import simulate
 
-    params = params.replace(dt=feedforward.dt, duration=feedforward.horizon)
+    dt = simulation_step(feedforward)
+    params = params.replace(dt=dt, duration=feedforward.horizon)
     uncontrolled = simulate(params)
-    controlled = simulate(params, u=feedforward.u)
+    controlled = simulate(params, u=feedforward.held(dt, params.steps))
     return params, uncontrolled, controlled
 
 
-def table2(unc, con, fine=None):
-    """Lines of the Table 2 analogue (our run next to the paper)."""
-    fu, fc = unc.contact_force, con.contact_force
-    ours = {'uncontrolled_mean': fu.mean(), 'uncontrolled_std': fu.std(),
-            'controlled_mean': fc.mean(), 'controlled_std': fc.std()}
-    ours['mu_F'] = _mean_percent(ours['uncontrolled_mean'], ours['controlled_mean'])
-    ours['lambda_F'] = _percent(ours['uncontrolled_std'], ours['controlled_std'])
-    p = PAPER_TABLE2
-    lines = [
-        'Table 2 analogue - contact force F (eq. 88) at the N+1 grid nodes, population std',
-        f'{"":28s}{"this run":>14s}{"paper":>14s}',
-        f'{"uncontrolled mean [N]":28s}{ours["uncontrolled_mean"]:14.3f}'
-        f'{p["uncontrolled_mean"]:14.3f}',
-        f'{"uncontrolled std [N]":28s}{ours["uncontrolled_std"]:14.3f}'
-        f'{p["uncontrolled_std"]:14.3f}',
-        f'{"controlled mean [N]":28s}{ours["controlled_mean"]:14.3f}'
-        f'{p["controlled_mean"]:14.3f}',
-        f'{"controlled std [N]":28s}{ours["controlled_std"]:14.3f}'
-        f'{p["controlled_std"]:14.3f}',
-        f'{"mu_F (eq. 93) [%]":28s}{ours["mu_F"]:14.3f}{p["mu_F"]:14.3f}',
-        f'{"lambda_F (eq. 93) [%]":28s}{ours["lambda_F"]:14.3f}{p["lambda_F"]:14.3f}',
-    ]
-    inner_u, inner_c = fu[:-1].std(), fc[:-1].std()
-    lines.append(f'  without the final node t = T (end-artifact check; unpenalized by the '
-                 f'left rule): std '
-                 f'{inner_u:.3f} -> {inner_c:.3f} N, lambda_F = '
-                 f'{_percent(inner_u, inner_c):.3f} %')
-    if fine is not None:
-        ffu, ffc = fine[0].contact_force, fine[1].contact_force
-        lines.append(f'  intersample check (same zero-order-hold u, dt/{FINE_FACTOR}): std '
-                     f'{ffu.std():.3f} -> {ffc.std():.3f} N, lambda_F = '
-                     f'{_percent(ffu.std(), ffc.std()):.3f} %, mean {ffu.mean():.3f} -> '
-                     f'{ffc.mean():.3f} N')
-    return lines, ours
+def table2(params, feedforward, unc, con):
+    """Lines of the Table 2 analogue: the simulation's grid and the continuous record."""
+    import numpy as np
+
+    from panto_sim.report.continuous import CONTINUOUS_DT, continuous_record
+    from panto_sim.report.stats import force_stats, format_table2, grid_phrase
+
+    grid = grid_phrase(params.dt, what='simulated')
+    nodes = [force_stats(run.contact_force, grid) for run in (unc, con)]
+    continuous = []
+    for u, run in ((np.zeros(feedforward.steps), unc), (feedforward.u, con)):
+        if params.dt <= CONTINUOUS_DT:                  # the simulation's own record
+            record = continuous_record(params, run.u[:-1], params.dt,
+                                       recorded_force=run.contact_force)
+        else:                                           # re-simulated at <= 2 ms
+            record = continuous_record(params, u, feedforward.dt)
+        continuous.append(record.stats)
+    lines = ['Table 2 analogue - contact force F (eq. 88), population std; eq. (93)']
+    lines += format_table2([('nodes', *nodes), ('continuous', *continuous)])
+    return lines, {'nodes': nodes, 'continuous': continuous}
 
 
 def table3(unc, con):
@@ -200,26 +200,24 @@ def run(args):
     from panto_control.ocp.design import history_path, read_history
 
     path, feedforward, params = _load(args)
-    import numpy as np
+    from panto_sim.model.integrator import SimulationError
 
-    from panto_sim.model.integrator import SimulationError, simulate
-
+    loaded_digest = params.digest()          # the set the file names (its own dt aside)
     try:
         params, unc, con = simulate_pair(feedforward, params)
-        fine_params = params.replace(dt=feedforward.dt / FINE_FACTOR)
-        fine = (simulate(fine_params),
-                simulate(fine_params, u=np.repeat(feedforward.u, FINE_FACTOR)))
+        lines2, _ = table2(params, feedforward, unc, con)
     except SimulationError as exc:
         raise CliError(str(exc)) from None
     meta = feedforward.metadata
     digest = meta.get('parameters_digest')
-    print(f'feedforward {path}: {feedforward.steps} steps of {feedforward.dt:g} s '
-          f'(J = {meta.get("final_cost", float("nan")):.4f}, '
+    nan = float('nan')
+    print(f'feedforward {path}: {feedforward.steps} steps of control_dt = {feedforward.dt:g} s, '
+          f'simulated at dt = {params.dt:g} s (J = {meta.get("final_cost", nan):.4f}, '
+          f'controllable part {meta.get("final_controllable_cost", nan):.4f}; '
           f'{meta.get("iterations", "?")} iterations, converged {meta.get("converged", "?")})')
-    if digest and digest != params.digest():
+    if digest and digest != loaded_digest:
         print(f'panto {NAME}: warning: the feedforward was optimized for parameter set '
-              f'{digest}, simulating {params.digest()}', file=sys.stderr)
-    lines2, _ = table2(unc, con, fine)
+              f'{digest}, simulating {loaded_digest}', file=sys.stderr)
     lines3, _ = table3(unc, con)
     print('\n'.join(lines2))
     print()

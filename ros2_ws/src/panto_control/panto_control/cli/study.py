@@ -64,16 +64,53 @@ def _optimize(args, out_dir):
     return path
 
 
-def run(args):
+def report_lines(recordings: dict, forces: dict, params) -> list:
+    """The study's contact-force report: the node-set runs on their recorded grid and on the
+    continuous record, side by side next to the paper's Table 2, and beside them the
+    paper-grid feedforward (``config/feedforward_paper.csv``, simulated offline the same
+    way)."""
+    import numpy as np
+
+    from panto_control.ocp.config import paper_feedforward_file
     from panto_sim.formats.feedforward import read_feedforward
+    from panto_sim.model.integrator import simulate
     from panto_sim.recording.reader import open_run
+    from panto_sim.report.continuous import continuous_record, run_figures
+    from panto_sim.report.stats import force_stats, format_stats, format_table2, grid_phrase
+
+    nodes, continuous = {}, {}
+    for name, path in recordings.items():
+        nodes[name], continuous[name] = run_figures(open_run(path), forces[name])
+    lines = []
+    for name, label in (('uncontrolled', 'uncontrolled'), ('controlled', 'optimal feedforward')):
+        lines += format_stats(f'{label} (node set, lockstep)', nodes[name])
+        lines += format_stats(f'{label} (node set, lockstep)', continuous[name])
+    lines += ['', 'Table 2 - the node-set runs, nodes and continuous record next to the paper:']
+    lines += format_table2([('nodes', nodes['uncontrolled'], nodes['controlled']),
+                            ('continuous', continuous['uncontrolled'],
+                             continuous['controlled'])])
+    paper = read_feedforward(paper_feedforward_file())
+    offline = simulate(params, u=paper.held(params.dt, params.steps)).contact_force
+    paper_nodes = force_stats(offline, grid_phrase(params.dt, what='simulated'))
+    paper_continuous = continuous_record(params, paper.u, paper.dt).stats
+    baseline = continuous_record(params, np.zeros(paper.steps), paper.dt).stats
+    lines += ['', 'beside it, the paper-grid problem (its optimum config/feedforward_paper.csv, '
+              'u and cost at 20 ms nodes; offline):']
+    lines += format_table2([('nodes', nodes['uncontrolled'], paper_nodes),
+                            ('continuous', baseline, paper_continuous)])
+    return lines
+
+
+def run(args):
     from panto_control.controllers.registry import feedforward_path
+    from panto_sim.formats.feedforward import read_feedforward
     from panto_sim.hil.graph import RunConfig
     from panto_sim.hil.orchestrate import OrchestrationError
     from panto_sim.hil.orchestrate import run as run_nodes
     from panto_sim.model.params import load_parameters
+    from panto_sim.recording.reader import open_run
     from panto_sim.report.rrd import render
-    from panto_sim.report.stats import force_stats, format_comparison, format_stats, write_plots
+    from panto_sim.report.stats import write_plots
 
     out_dir = os.path.abspath(args.out or os.path.join(
         'runs', time.strftime('study_%Y%m%d_%H%M%S')))
@@ -112,11 +149,7 @@ def run(args):
     progress.done(', '.join(os.path.basename(p) for p in rrds))
     progress.stage('comparison report')
     forces = {name: open_run(path).contact_force() for name, path in recordings.items()}
-    stats = {name: force_stats(f['force']) for name, f in forces.items()}
-    lines = format_stats('uncontrolled (node set, lockstep)', stats['uncontrolled'])
-    lines += format_stats('optimal feedforward (node set, lockstep)', stats['controlled'])
-    lines += ['', 'eq. (93), ours next to the paper\'s Table 2:']
-    lines += format_comparison(stats['uncontrolled'], stats['controlled'])
+    lines = report_lines(recordings, forces, params)
     plots = write_plots(os.path.join(out_dir, 'study'),
                         [(name, f['t'], f['force']) for name, f in forces.items()])
     report = '\n'.join(lines)

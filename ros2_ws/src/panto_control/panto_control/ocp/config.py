@@ -179,6 +179,11 @@ def default_reference_file() -> str:
     return reference_feedforward_file()
 
 
+def paper_feedforward_file() -> str:
+    """The shipped optimum of the ``paper`` preset: ``config/feedforward_paper.csv``."""
+    return os.path.join(package_share('panto_control'), 'config', 'feedforward_paper.csv')
+
+
 def _read_document(path: str) -> dict:
     """The YAML mapping of a feedforward config file (ConfigError naming the problem)."""
     import yaml

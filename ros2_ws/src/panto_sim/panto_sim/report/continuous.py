@@ -6,7 +6,8 @@ harmonic f2 = 14.49 Hz of eq. (1) lives between 50 Hz nodes). The figure that co
 :data:`CONTINUOUS_DT` (the simulator's own record), or, for a coarser run, a re-simulation
 of the same held u at a step <= :data:`CONTINUOUS_DT` that divides its control step.
 
-:func:`continuous_record` returns that record with the grid it is on stated; ROS-free.
+:func:`continuous_record` returns that record with the grid it is on stated;
+:func:`recorded_run_record` does so for a recorded run (``panto report``). ROS-free.
 """
 
 from __future__ import annotations
@@ -52,11 +53,12 @@ class ContinuousRecord:
         how = (f're-simulated at {1e3 * self.dt:g} ms with u held over '
                f'{1e3 * self.control_dt:g} ms' if self.resimulated else
                f'the run\'s own {1e3 * self.dt:g} ms integration steps')
-        return f'continuous record ({how})'
+        return f'the continuous record ({how})'
 
     @property
     def stats(self) -> ForceStats:
-        return force_stats(self.force)
+        """Statistics of the record, its grid named."""
+        return force_stats(self.force, self.grid)
 
 
 def continuous_step(control_dt: float, dt_max: float = CONTINUOUS_DT) -> float:
@@ -115,3 +117,51 @@ def continuous_record(params, u, control_dt: float, support=None, z0=None,
                                          sd_stage=sd_stage, z0=z0)
     return ContinuousRecord(t=traj.t, force=traj.contact_force, dt=dt,
                             control_dt=control_dt, resimulated=True)
+
+
+def recorded_run_record(run_file) -> ContinuousRecord:
+    """The continuous record of a recorded run (:class:`panto_sim.recording.reader.Run`).
+
+    The run's own contact force if its dt <= CONTINUOUS_DT and every step was recorded,
+    else a re-simulation of the recorded u (held over each step; the command stream as
+    ``panto resimulate`` reads it) with the run's parameters and the support of eq. (1).
+
+    Raises
+    ------
+    panto_sim.recording.reader.RunFileError
+        If the run has no usable parameters or the re-simulation fails.
+    """
+    from panto_sim.model.integrator import SimulationError
+    from panto_sim.recording.reader import RunFileError
+    from panto_sim.recording.resimulate import recorded_inputs
+
+    params = run_file.parameters()
+    u, _, _, _ = recorded_inputs(run_file, params)
+    force = run_file.contact_force()
+    recorded = None
+    if np.array_equal(force['step'], np.arange(params.steps + 1)):
+        recorded = force['force']
+    try:
+        return continuous_record(params, u, params.dt, recorded_force=recorded)
+    except SimulationError as exc:
+        raise RunFileError(f'{run_file.path}: the continuous re-simulation failed: '
+                           f'{exc}') from None
+
+
+def run_figures(run_file, force: dict):
+    """(statistics on the recorded grid, statistics on the continuous record or None).
+
+    ``force`` is ``run_file.contact_force()``. Without run parameters in the file the grid
+    is named from the recorded stamps and the continuous record is None.
+    """
+    from panto_sim.recording.reader import RunFileError
+    from panto_sim.report.stats import grid_phrase
+
+    try:
+        params = run_file.parameters()
+    except RunFileError:
+        t = np.asarray(force['t'], dtype=float)
+        dt = float(np.median(np.diff(t))) if t.size > 1 else float('nan')
+        return force_stats(force['force'], grid_phrase(dt)), None
+    nodes = force_stats(force['force'], grid_phrase(params.dt))
+    return nodes, recorded_run_record(run_file).stats

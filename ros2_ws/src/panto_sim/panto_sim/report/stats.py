@@ -1,12 +1,17 @@
-"""Contact-force statistics of recorded runs and the comparison of the paper's eq. (93).
+"""Contact-force statistics of runs, the comparison of the paper's eq. (93) and its Table 2.
 
-ROS-free.  For a force history F (one sample per integration step, k = 0..N):
+ROS-free.  For a force history F (one sample per node of some grid):
 
 * mean mu, standard deviation lambda (population, ``ddof=0``), min, max, mu - 3 lambda,
   mu + 3 lambda, and the share of samples with F >= 0 (contact preload lost);
 * with an uncontrolled baseline u and a controlled run c, eq. (93) in percent
   (:mod:`panto_sim.report.paper`, which also holds the paper's Table 2 and states the sign
   convention of mu_F).
+
+Every statistic carries the grid it was measured on (:attr:`ForceStats.grid`) and every
+printed table names it: the figure that counts is the continuous record
+(:mod:`panto_sim.report.continuous`); node figures of a coarse grid miss what lies between
+the nodes.
 """
 
 from __future__ import annotations
@@ -18,10 +23,14 @@ import numpy as np
 
 from panto_sim.report.paper import PAPER_TABLE2, mean_change, std_reduction
 
+#: The grid phrase of statistics whose caller did not state one.
+UNSTATED_GRID = 'the recorded samples'
+
 
 @dataclass
 class ForceStats:
-    """Contact-force statistics of one run [N]; ``share_nonnegative`` in [0, 1]."""
+    """Contact-force statistics of one run [N]; ``share_nonnegative`` in [0, 1]; ``grid``
+    names the grid the samples are on."""
 
     samples: int
     mean: float
@@ -31,10 +40,11 @@ class ForceStats:
     lower_3sigma: float
     upper_3sigma: float
     share_nonnegative: float
+    grid: str = UNSTATED_GRID
 
 
-def force_stats(force) -> ForceStats:
-    """Statistics of a force history (population standard deviation)."""
+def force_stats(force, grid: str = UNSTATED_GRID) -> ForceStats:
+    """Statistics of a force history (population standard deviation) on ``grid``."""
     force = np.asarray(force, dtype=float)
     if force.size == 0:
         raise ValueError('no contact-force samples')
@@ -43,7 +53,14 @@ def force_stats(force) -> ForceStats:
     return ForceStats(samples=int(force.size), mean=mean, std=std, min=float(force.min()),
                       max=float(force.max()), lower_3sigma=mean - 3 * std,
                       upper_3sigma=mean + 3 * std,
-                      share_nonnegative=float(np.count_nonzero(force >= 0.0)) / force.size)
+                      share_nonnegative=float(np.count_nonzero(force >= 0.0)) / force.size,
+                      grid=grid)
+
+
+def grid_phrase(dt: float, samples: int | None = None, what: str = 'recorded') -> str:
+    """'the recorded 20 ms grid (501 samples)': the phrase of a uniform node grid."""
+    count = f' ({samples} samples)' if samples is not None else ''
+    return f'the {what} {1e3 * dt:g} ms grid{count}'
 
 
 def compare(baseline: ForceStats, controlled: ForceStats) -> dict:
@@ -53,8 +70,8 @@ def compare(baseline: ForceStats, controlled: ForceStats) -> dict:
 
 
 def format_stats(label: str, stats: ForceStats) -> list:
-    """Lines describing one run's statistics."""
-    return [f'{label}: {stats.samples} samples',
+    """Lines describing one run's statistics, its grid named."""
+    return [f'{label}: {stats.samples} samples on {stats.grid}',
             f'  mean F            {stats.mean:10.3f} N',
             f'  std F (pop.)      {stats.std:10.3f} N',
             f'  min / max F       {stats.min:10.3f} N / {stats.max:.3f} N',
@@ -62,19 +79,38 @@ def format_stats(label: str, stats: ForceStats) -> list:
             f'  share F >= 0      {100 * stats.share_nonnegative:10.3f} %']
 
 
-def format_comparison(baseline: ForceStats, controlled: ForceStats) -> list:
-    """Table of ours next to the paper's Table 2."""
-    change = compare(baseline, controlled)
-    paper = PAPER_TABLE2
-    rows = [('uncontrolled mean F [N]', baseline.mean, paper['uncontrolled_mean']),
-            ('uncontrolled std F [N]', baseline.std, paper['uncontrolled_std']),
-            ('controlled mean F [N]', controlled.mean, paper['controlled_mean']),
-            ('controlled std F [N]', controlled.std, paper['controlled_std']),
-            ('mu_F eq. (93) [%]', change['mu_F'], paper['mu_F']),
-            ('lambda_F eq. (93) [%]', change['lambda_F'], paper['lambda_F'])]
-    lines = [f'{"":26s}{"ours":>12s}{"paper":>12s}']
-    lines += [f'{name:26s}{ours:12.3f}{theirs:12.3f}' for name, ours, theirs in rows]
+#: Rows of the Table 2 analogue: label, and how to get ours from (baseline, controlled).
+_TABLE2_ROWS = (
+    ('uncontrolled mean F [N]', 'uncontrolled_mean', lambda b, c: b.mean),
+    ('uncontrolled std F [N]', 'uncontrolled_std', lambda b, c: b.std),
+    ('controlled mean F [N]', 'controlled_mean', lambda b, c: c.mean),
+    ('controlled std F [N]', 'controlled_std', lambda b, c: c.std),
+    ('mu_F eq. (93) [%]', 'mu_F', lambda b, c: compare(b, c)['mu_F']),
+    ('lambda_F eq. (93) [%]', 'lambda_F', lambda b, c: compare(b, c)['lambda_F']),
+)
+
+
+def format_table2(columns) -> list:
+    """Ours next to the paper's Table 2, one column per grid, each grid named.
+
+    Parameters
+    ----------
+    columns : list of (str, ForceStats, ForceStats)
+        (heading, uncontrolled, controlled) per column, e.g. ``('nodes', ...)`` and
+        ``('continuous', ...)``; the grid phrases come from the controlled statistics.
+    """
+    lines = [f'  {heading}: {controlled.grid}' for heading, _, controlled in columns]
+    lines.append(f'{"":26s}' + ''.join(f'{heading:>12s}' for heading, _, _ in columns)
+                 + f'{"paper":>12s}')
+    for label, key, ours in _TABLE2_ROWS:
+        values = ''.join(f'{ours(b, c):12.3f}' for _, b, c in columns)
+        lines.append(f'{label:26s}{values}{PAPER_TABLE2[key]:12.3f}')
     return lines
+
+
+def format_comparison(baseline: ForceStats, controlled: ForceStats) -> list:
+    """Table of ours (on the controlled run's grid) next to the paper's Table 2."""
+    return format_table2([('ours', baseline, controlled)])
 
 
 def write_plots(path_stem: str, runs: list) -> list:
