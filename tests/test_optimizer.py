@@ -319,9 +319,10 @@ def test_default_config_is_the_paper():
     assert cfg.z_ref == (0.0,) * 8
     assert (cfg.horizon, cfg.dt, cfg.steps, cfg.u_initial) == (10.0, 0.02, 500, 0.0)
     assert cfg.quadrature == 'trapezoid' and cfg.projection
-    # the shipped default: the same problem, u at 50 Hz, cost on every 5 ms step
+    # the shipped default: the same problem, u at 50 Hz, cost on every 5 ms step (and a
+    # looser gradient stop, J within 2e-9 of a tight solve there)
     default = load_config()
-    assert default.replace(dt=0.02) == cfg
+    assert default.replace(dt=0.02, gtol=cfg.optimizer.gtol) == cfg
     assert (default.control_dt, default.dt, default.substeps) == (0.02, 0.005, 4)
 
 
@@ -426,9 +427,9 @@ def test_fine_step_reaches_99_percent(params):
 def test_shipped_reference_is_reproducible(params, tmp_path):
     """Regenerate with the CLI defaults (multirate); |u - u_shipped| <= 0.05 N.
 
-    The default stop (gtol 1e-5) leaves u within ~4e-3 N of the exact optimum, so two
-    converged runs agree far better than the tolerance, which leaves room for round-off
-    differences between platforms.
+    The default stop (gtol 1e-4) leaves u within ~4e-3 N of a tight solve (J within 2e-9),
+    so two converged runs agree far better than the tolerance, which leaves room for
+    round-off differences between platforms.
     """
     from panto_sim.cli.main import main
 

@@ -31,7 +31,7 @@ optimizer:
   max_iter: 1000
   ftol: 1.0e-9        # stop when (J_{k-1} - J_k) / J_k <= ftol on `patience` iterations
   patience: 3
-  gtol: 1.0e-5        # or when |G| <= gtol |G^0|
+  gtol: 1.0e-4        # or when |G| <= gtol |G^0| (J within 2e-9 of a tight solve here)
   restart_every: 0    # periodic restart interval (0 = N)
   powell: 0.2         # Powell restart threshold |G_k . G_{k-1}| / |G_k|^2
   line_rtol: 1.0e-3   # Brent tolerance on the step length (relative)
