@@ -212,3 +212,29 @@ def test_launch_returns_non_zero_when_a_node_fails(ros_env):
                             text=True, timeout=120)
     assert result.returncode == 1, result.stdout + result.stderr
     assert 'node feedforward exited with code 2' in result.stdout + result.stderr
+
+
+@pytest.mark.ros
+def test_a_recorded_run_describes_itself_in_one_metadata_record(tmp_path):
+    """The graph gives the recorder the controller's file: the recording holds one
+    `panto_run` record with the feedforward's SHA-256 and the file as an attachment (the
+    same graph starts `ros2 launch panto_sim hil.launch.py`; issue 11, item 2)."""
+    import hashlib
+
+    from mcap.reader import make_reader
+
+    from panto_control.controllers.registry import reference_feedforward_file
+
+    result = subprocess.run(PANTO + ['run', '--controller', 'feedforward', '--duration', '1.0',
+                                     '--record', str(tmp_path), '--name', 'ff'],
+                            env=run_env(), capture_output=True, text=True, timeout=300)
+    assert result.returncode == 0, result.stdout + result.stderr
+    with open(tmp_path / 'ff.mcap', 'rb') as stream:
+        reader = make_reader(stream)
+        records = [m for m in reader.iter_metadata() if m.name == 'panto_run']
+        attachments = {a.name: bytes(a.data) for a in reader.iter_attachments()}
+    assert len(records) == 1
+    shipped = open(reference_feedforward_file(), 'rb').read()
+    assert records[0].metadata['feedforward_sha256'] == hashlib.sha256(shipped).hexdigest()
+    assert attachments[os.path.basename(reference_feedforward_file())] == shipped
+    assert 'commands used 50 missed 0' in result.stdout
