@@ -317,3 +317,17 @@ def test_simulate_saturates_a_feedforward_file_as_the_plant_loop_does(params, tm
     assert plant.run() == 0
     assert np.array_equal(np.array([f for _, f in io.forces]), offline.contact_force)
     assert plant.gate.saturated == int(np.count_nonzero(u < -1000.0))
+
+
+def test_report_histograms_share_their_bins():
+    """Both runs of a report are binned alike, so the bar heights compare (issue 11)."""
+    from panto_sim.report.stats import histogram_edges
+
+    rng = np.random.default_rng(3)
+    runs = [('a', None, rng.normal(-30, 15, 500)), ('b', None, rng.normal(-30, 0.7, 500))]
+    edges = histogram_edges(runs)
+    assert edges.shape == (61,)
+    for _, _, force in runs:
+        counts, _ = np.histogram(force, bins=edges)
+        assert counts.sum() == force.size          # every sample in the shared range
+    assert edges[0] == min(f.min() for _, _, f in runs)

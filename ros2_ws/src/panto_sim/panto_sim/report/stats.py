@@ -113,6 +113,12 @@ def format_comparison(baseline: ForceStats, controlled: ForceStats) -> list:
     return format_table2([('ours', baseline, controlled)])
 
 
+def histogram_edges(runs: list, bins: int = 60) -> np.ndarray:
+    """Bin edges [N] shared by every run's histogram (bar heights comparable), shape (bins+1,)."""
+    return np.histogram_bin_edges(np.concatenate([np.asarray(f, dtype=float)
+                                                  for _, _, f in runs]), bins=bins)
+
+
 def write_plots(path_stem: str, runs: list) -> list:
     """PNG plots of F(t) and its histogram for (label, t, F) runs; returns the paths."""
     import matplotlib
@@ -136,8 +142,9 @@ def write_plots(path_stem: str, runs: list) -> list:
     plt.close(fig)
 
     fig, ax = plt.subplots(figsize=(6, 4))
+    edges = histogram_edges(runs)
     for label, _, force in runs:
-        ax.hist(force, bins=60, alpha=0.6, label=label)
+        ax.hist(force, bins=edges, alpha=0.6, label=label)
     ax.set_xlabel('contact force F [N]')
     ax.set_ylabel('samples')
     ax.set_title('Contact-force distribution')
