@@ -7,7 +7,7 @@ description, unit, range and read-only flag; the ROS-free plant loop reads them 
 
 from __future__ import annotations
 
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, field, make_dataclass
 
 from panto_sim.hil.core import LIMIT_POLICIES, LIMIT_SATURATE, MODES, POLICY_HOLD, \
     TIMEOUT_POLICIES
@@ -62,31 +62,18 @@ SETTINGS_BY_NAME = {s.name: s for s in PLANT_SETTINGS}
 RUNTIME_SETTINGS = tuple(s.name for s in PLANT_SETTINGS if not s.read_only)
 
 
-@dataclass
-class PlantSettings:
-    """The values of :data:`PLANT_SETTINGS` (defaults as declared there)."""
+def _check_choices(settings) -> None:
+    for setting in PLANT_SETTINGS:
+        value = getattr(settings, setting.name)
+        if setting.choices and value not in setting.choices:
+            raise ValueError(f'setting {setting.name!r} = {value!r}: must be one of '
+                             f'{", ".join(setting.choices)}')
 
-    mode: str = SETTINGS_BY_NAME['mode'].default
-    real_time_factor: float = SETTINGS_BY_NAME['real_time_factor'].default
-    command_timeout: float = SETTINGS_BY_NAME['command_timeout'].default
-    support_timeout: float = SETTINGS_BY_NAME['support_timeout'].default
-    timeout_policy: str = SETTINGS_BY_NAME['timeout_policy'].default
-    expect_command: bool = SETTINGS_BY_NAME['expect_command'].default
-    startup_timeout: float = SETTINGS_BY_NAME['startup_timeout'].default
-    wait_for_subscribers: int = SETTINGS_BY_NAME['wait_for_subscribers'].default
-    u_max: float = SETTINGS_BY_NAME['u_max'].default
-    command_limit_policy: str = SETTINGS_BY_NAME['command_limit_policy'].default
-    deadline_tolerance: float = SETTINGS_BY_NAME['deadline_tolerance'].default
-    realtime_priority: int = SETTINGS_BY_NAME['realtime_priority'].default
-    command_publishers: int = SETTINGS_BY_NAME['command_publishers'].default
 
-    def __post_init__(self):
-        names = {f.name for f in fields(self)}
-        if names != set(SETTINGS_BY_NAME):           # the two lists cannot drift apart
-            raise AssertionError(f'PlantSettings and PLANT_SETTINGS differ: '
-                                 f'{sorted(names ^ set(SETTINGS_BY_NAME))}')
-        for name in ('mode', 'timeout_policy', 'command_limit_policy'):
-            choices = SETTINGS_BY_NAME[name].choices
-            if getattr(self, name) not in choices:
-                raise ValueError(f'setting {name!r} = {getattr(self, name)!r}: must be one of '
-                                 f'{", ".join(choices)}')
+#: The values of :data:`PLANT_SETTINGS` as one object (fields, types and defaults from there).
+PlantSettings = make_dataclass(
+    'PlantSettings', [(s.name, type(s.default), field(default=s.default))
+                      for s in PLANT_SETTINGS],
+    namespace={'__post_init__': _check_choices,
+               '__doc__': 'The simulator settings (see PLANT_SETTINGS for each meaning).',
+               '__module__': __name__})
