@@ -1,414 +1,140 @@
-"""The optimal feedforward problem of the paper's Sect. 5 and Sects. 6.3-6.4.
+"""The discrete pantograph feedforward problem (paper Sects. 5 and 6.3-6.4), multirate.
 
-Continuous problem (eq. 73)::
+Discretization (the problem the optimizer actually solves):
 
-    J_c = h(z(T)) + int_0^T g(z, u, F) dt
-    h = 1/2 (z - z~)^T Q_T (z - z~)                                          (eq. 89)
-    g = 1/2 (z - z~)^T Q_z (z - z~) + 1/2 Q_u (u - u~)^2 + 1/2 Q_F (F - F~)^2  (eq. 90)
+* two grids: the control grid of step ``control_dt`` T_c, u_k held over [k T_c, (k+1) T_c),
+  k = 0..N-1, and the integration grid t_j = t_0 + j dt, dt = T_c / n, j = 0..M = N n;
+* dynamics z_{j+1} = P(Phi_RK4(z_j, u_{j // n})): one classical RK4 step of eq. (87) per
+  integration step followed by the coordinate-partitioning projection P of Sect. 6.1
+  (exactly the simulator's step at dt, so the optimized u is optimal for the model it is
+  applied to when the simulator holds each u_k over its n steps). ``problem.projection:
+  false`` drops P (plain RK4 with constraint drift);
+* cost: :mod:`panto_control.ocp.cost`, eqs. (89)-(90) on every integration step (state and
+  force between the control nodes are penalized), the control term on the control grid;
+* gradient: the exact discrete adjoint through every integration step,
+  :mod:`panto_control.ocp.adjoint`. n = 1 is the single-rate problem of the paper's grid.
 
-with the paper's weights and references of eqs. (91)-(92) as defaults.
+The problem starts from an initial state z0 (default: the parameter set's consistent initial
+state at t_0 = 0) with the support s, s_dot sampled at the RK4 stage times of every
+integration step (default: eq. (1) from t_0); both can be set (:meth:`set_initial_state`,
+:meth:`set_support`), so a receding-horizon controller reuses one problem object: set the
+measured state and the support preview, then ``minimize(problem, u0=warm_start)``.
 
-Discretization (the problem the optimizer actually solves, stated once here):
-
-* grid t_k = k dt, k = 0..N, N = T / dt; u piecewise constant, u_k held over [t_k, t_k+1);
-* dynamics z_{k+1} = P(Phi_RK4(z_k, u_k)): one classical RK4 step of eq. (87) followed by the
-  coordinate-partitioning projection P of Sect. 6.1 (exactly the simulator's step, so the
-  optimized u is optimal for the model it is applied to). ``problem.projection: false`` drops
-  P (plain RK4 with constraint drift, ~1 mm over 10 s);
-* quadrature (``cost.quadrature``), default the trapezoid rule on the state/force terms
-
-      J = dt sum_{k=0}^{N} w_k [g_z(z_k) + g_F(F_k)] + dt sum_{k=0}^{N-1} g_u(u_k) + h(z_N),
-      w_0 = w_N = 1/2, w_k = 1 otherwise,   F_k = F(z_k, s(t_k), s_dot(t_k))
-
-  (eq. 88 at the nodes; g = g_z + g_u + g_F split as in eq. 90). The control part is the
-  exact integral of the piecewise-constant u: u_k is held over [t_k, t_k+1), so there is no
-  u_N and every u_k has the full weight dt. This is the closest node quadrature of the
-  integral of eq. (73); in particular F_N (t = T) is penalized (with weight 1/2). ``left``
-  (rectangle rule, w_N = 0, w_0 = 1) leaves F_N unpenalized: F_N is affected only by
-  u_{N-1}, and the left-rule optimum exploits that (F_N ~ -46 N, a final command ~73 N at
-  dt = 0.02 s), an end artifact that dominates the node std of F (0.707 N vs 0.098 N
-  without the last node). ``rk4`` integrates g with the RK4 stages of the state step (the
-  cost as an extra RK4 state; stage values of F between the nodes are penalized).
-
-Independent reference: a multiple-shooting IPOPT solve reached J* ~ 3927. That value is
-reproduced (3926.88) with ``projection: false, quadrature: left``, i.e. it is the optimum of
-the plain-RK4, left-rule transcription (the unprojected trapezoid problem gives 3928.59, also
-within 0.05 %). With the projection and the default trapezoid rule the optimum is
-J* ~ 3821.87 (3819.36 for the left rule).
-
-The weights are applied to SI deviations (rad, m, rad/s, m/s, N), as in the paper; the cost
-itself is dimensionless bookkeeping. Note that z~ = 0 with theta1 ~ 2.3 rad makes the state
-term large (~3400 of J*); that is the paper's choice and is kept.
-
-This module is ROS-free.
+Measured optima and the independent direct solves they were checked against:
+docs/feedforward.md. ROS-free.
 """
 
 from __future__ import annotations
 
 import math
-import os
-from dataclasses import dataclass, field, fields
 
 import numpy as np
 
-from panto_sim.formats.feedforward import reference_feedforward_file
-from panto_sim.model.params import package_share
-
-from panto_control.ocp.optimizer import OptimizerSettings, SettingsError
-
-#: Number of states of the pantograph, z = [theta1, theta2, theta3, x, their rates] (eq. 86).
-N_STATE = 8
-#: State names in z order (for messages and tables).
-STATE_NAMES = ('theta1', 'theta2', 'theta3', 'x',
-               'theta1_dot', 'theta2_dot', 'theta3_dot', 'x_dot')
-STATE_UNITS = ('rad', 'rad', 'rad', 'm', 'rad/s', 'rad/s', 'rad/s', 'm/s')
-#: Quadratures of the running cost: trapezoid (default), left rectangle, RK4 stages.
-QUADRATURES = ('trapezoid', 'left', 'rk4')
-
-
-class ConfigError(ValueError):
-    """A feedforward configuration value that breaks a rule; names the key and the rule."""
+from panto_control.ocp.adjoint import backward_sweep, impulse_response
+from panto_control.ocp.config import FeedforwardConfig
+from panto_control.ocp.cost import N_STATE
+from panto_control.ocp.preconditioner import SpectralPreconditioner
+from panto_control.ocp.sensitivities import simulate_sensitivities
+from panto_control.ocp.sweeps import stage_sweep
+from panto_sim.model import kernels
+from panto_sim.model.integrator import (
+    Integrator,
+    SimulationError,
+    choose_partition,
+    support_stages,
+)
 
 
-# ---------------------------------------------------------------------------- cost function
-@dataclass(frozen=True)
-class QuadraticCost:
-    """Diagonal quadratic tracking cost of eqs. (89)-(90) for an n-state, scalar-input system.
-
-    Parameters
-    ----------
-    Q_T, Q_z : ndarray, shape (n,)
-        Diagonals of the terminal and running state weights.
-    Q_u, Q_F : float
-        Control and contact-force weights.
-    z_ref : ndarray, shape (n,)
-        State reference z~ [SI].
-    u_ref, F_ref : float
-        Control reference u~ [N] and force reference F~ [N].
-    quadrature : str
-        ``'trapezoid'`` (default), ``'left'`` or ``'rk4'`` (see the module docstring). The
-        node methods below use the trapezoid weights for ``'rk4'``: they then serve only
-        reporting and the preconditioner; its cost and partials come from
-        :func:`panto_control.sweeps.stage_sweep`.
-    """
-
-    Q_T: np.ndarray
-    Q_z: np.ndarray
-    Q_u: float
-    Q_F: float
-    z_ref: np.ndarray
-    u_ref: float
-    F_ref: float
-    quadrature: str = 'trapezoid'
-
-    def node_weights(self, n_steps: int) -> np.ndarray:
-        """Quadrature weights w_k (N+1,) of the state/force terms, in units of dt."""
-        w = np.ones(n_steps + 1)
-        if self.quadrature == 'left':
-            w[n_steps] = 0.0
-        else:                                   # trapezoid (and the node view of 'rk4')
-            w[0] = w[n_steps] = 0.5
-        return w
-
-    @property
-    def n(self) -> int:
-        return int(self.Q_z.shape[0])
-
-    def evaluate(self, Z, U, F, dt):
-        """Discrete cost J and its parts.
-
-        Parameters
-        ----------
-        Z : ndarray, shape (N+1, n)
-            States z_0..z_N.
-        U : ndarray, shape (N,)
-            Controls u_0..u_{N-1} (zero-order hold, so their integral is exact).
-        F : ndarray, shape (N+1,)
-            Force F_k at the nodes.
-        dt : float
-            Step [s].
-
-        Returns
-        -------
-        dict
-            ``J``, ``state`` (running state part), ``control``, ``force``, ``terminal``.
-        """
-        n_steps = U.shape[0]
-        w = self.node_weights(n_steps)
-        dz = Z - self.z_ref
-        state = 0.5 * dt * float(w @ (dz * dz) @ self.Q_z)                        # eq. (90)
-        control = 0.5 * dt * self.Q_u * float(np.sum((U - self.u_ref) ** 2))      # eq. (90)
-        force = 0.5 * dt * self.Q_F * float(w @ (F - self.F_ref) ** 2)            # eq. (90)
-        terminal = 0.5 * float(np.sum(self.Q_T * dz[n_steps] ** 2))               # eq. (89)
-        return {'J': state + control + force + terminal, 'state': state,
-                'control': control, 'force': force, 'terminal': terminal}
-
-    def value(self, Z, U, F, dt) -> float:
-        """The discrete cost J (see :meth:`evaluate`)."""
-        return self.evaluate(Z, U, F, dt)['J']
-
-    def partials(self, Z, U, F, dF, dt):
-        """Partial derivatives of the discrete cost terms (eq. 78, discrete form).
-
-        Parameters
-        ----------
-        Z, U, F, dt
-            As in :meth:`evaluate`.
-        dF : ndarray, shape (N+1, n)
-            dF_k/dz_k.
-
-        Returns
-        -------
-        phi : ndarray, shape (N, n)
-            dJ_run/dz_k for k < N: w_k dt [Q_z (z_k - z~) + Q_F (F_k - F~) dF_k/dz_k].
-        psi : ndarray, shape (N,)
-            dJ/du_k = dt Q_u (u_k - u~) (F does not depend on u directly).
-        eta : ndarray, shape (n,)
-            dJ/dz_N = Q_T (z_N - z~) + the node-N running term (weight 1/2 for the trapezoid
-            rule, zero for the left rule).
-        """
-        n_steps = U.shape[0]
-        w = self.node_weights(n_steps)
-        phi_all = (w * dt)[:, None] * (self.Q_z * (Z - self.z_ref)
-                                       + (self.Q_F * (F - self.F_ref))[:, None] * dF)
-        psi = dt * self.Q_u * (U - self.u_ref)
-        eta = self.Q_T * (Z[n_steps] - self.z_ref) + phi_all[n_steps]
-        return phi_all[:n_steps], psi, eta
-
-
-# ---------------------------------------------------------------------------- configuration
-@dataclass(frozen=True)
-class FeedforwardConfig:
-    """Weights, references, horizon and optimizer settings of the feedforward problem.
-
-    Defaults are the paper's eqs. (91)-(92) with T = 10 s, dt = 0.02 s, u^0 = 0, the
-    trapezoid quadrature and the projection on.
-    """
-
-    Q_T: tuple = (1e2,) * N_STATE
-    Q_z: tuple = (1e2,) * N_STATE
-    Q_u: float = 1e-2
-    Q_F: float = 1e2
-    z_ref: tuple = (0.0,) * N_STATE
-    u_ref: float = 0.0
-    F_ref: float = -30.0
-    horizon: float = 10.0
-    dt: float = 0.02
-    u_initial: float = 0.0
-    quadrature: str = 'trapezoid'
-    projection: bool = True
-    optimizer: OptimizerSettings = field(default_factory=OptimizerSettings)
-
-    def __post_init__(self):
-        for name in ('Q_T', 'Q_z', 'z_ref'):
-            object.__setattr__(self, name, _vector(name, getattr(self, name)))
-        for name in ('Q_u', 'Q_F', 'u_ref', 'F_ref', 'horizon', 'dt', 'u_initial'):
-            object.__setattr__(self, name, _scalar(name, getattr(self, name)))
-        for name in ('Q_T', 'Q_z'):
-            for i, value in enumerate(getattr(self, name)):
-                if value < 0.0:
-                    raise ConfigError(f'{name}[{i}] ({STATE_NAMES[i]}) = {value:g}: weights '
-                                      f'must be >= 0')
-        if not self.Q_u > 0.0:
-            raise ConfigError(f'Q_u = {self.Q_u:g}: must be > 0 (the control weight makes '
-                              f'the problem well posed)')
-        if self.Q_F < 0.0:
-            raise ConfigError(f'Q_F = {self.Q_F:g}: must be >= 0')
-        if not self.dt > 0.0:
-            raise ConfigError(f'dt = {self.dt:g} s: must be > 0')
-        if not self.horizon > 0.0:
-            raise ConfigError(f'horizon = {self.horizon:g} s: must be > 0')
-        steps = round(self.horizon / self.dt)
-        if steps < 1 or abs(steps * self.dt - self.horizon) > 1e-9 * self.horizon:
-            raise ConfigError(f'horizon = {self.horizon:g} s is not a whole number of steps '
-                              f'of dt = {self.dt:g} s')
-        if self.quadrature not in QUADRATURES:
-            raise ConfigError(f'quadrature = {self.quadrature!r}: must be one of '
-                              f'{", ".join(QUADRATURES)}')
-        if not isinstance(self.projection, bool):
-            raise ConfigError(f'projection = {self.projection!r}: expected true or false')
-        if not isinstance(self.optimizer, OptimizerSettings):
-            raise ConfigError('optimizer: expected an OptimizerSettings')
-
-    @property
-    def steps(self) -> int:
-        """N = T / dt."""
-        return int(round(self.horizon / self.dt))
-
-    def cost(self) -> QuadraticCost:
-        """The cost function object of eqs. (89)-(90)."""
-        return QuadraticCost(Q_T=np.array(self.Q_T), Q_z=np.array(self.Q_z), Q_u=self.Q_u,
-                             Q_F=self.Q_F, z_ref=np.array(self.z_ref), u_ref=self.u_ref,
-                             F_ref=self.F_ref, quadrature=self.quadrature)
-
-    def replace(self, **changes) -> 'FeedforwardConfig':
-        """A validated copy; ``None`` values are ignored; optimizer keys go to the settings."""
-        changes = {k: v for k, v in changes.items() if v is not None}
-        opt_names = {f.name for f in fields(OptimizerSettings)}
-        opt = {k: changes.pop(k) for k in list(changes) if k in opt_names}
-        values = {f.name: getattr(self, f.name) for f in fields(self)}
-        values.update(changes)
-        if opt:
-            try:
-                values['optimizer'] = self.optimizer.replace(**opt)
-            except SettingsError as exc:
-                raise ConfigError(f'optimizer.{exc}') from None
-        return FeedforwardConfig(**values)
-
-    def weights_dict(self) -> dict:
-        """Weights and references as plain lists/floats (for the file metadata)."""
-        return {'Q_T': list(self.Q_T), 'Q_z': list(self.Q_z), 'Q_u': self.Q_u,
-                'Q_F': self.Q_F, 'z_ref': list(self.z_ref), 'u_ref': self.u_ref,
-                'F_ref': self.F_ref, 'quadrature': self.quadrature,
-                'projection': self.projection}
-
-
-def _scalar(name, value) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ConfigError(f'{name} = {value!r}: expected a number')
-    value = float(value)
-    if not math.isfinite(value):
-        raise ConfigError(f'{name} = {value}: must be finite')
-    return value
-
-
-def _vector(name, value) -> tuple:
-    """A scalar (broadcast) or a list of N_STATE numbers, as a tuple of floats."""
-    if isinstance(value, np.ndarray):
-        value = value.tolist()
-    if isinstance(value, (int, float)) and not isinstance(value, bool):
-        value = [value] * N_STATE
-    if not isinstance(value, (list, tuple)) or len(value) != N_STATE:
-        raise ConfigError(f'{name} = {value!r}: expected a number or a list of {N_STATE} '
-                          f'numbers ({", ".join(STATE_NAMES)})')
-    return tuple(_scalar(f'{name}[{i}]', v) for i, v in enumerate(value))
-
-
-#: Keys of the YAML sections and the FeedforwardConfig fields they set.
-_SECTIONS = {
-    'problem': ('horizon', 'dt', 'u_initial', 'projection'),
-    'cost': ('Q_T', 'Q_z', 'Q_u', 'Q_F', 'z_ref', 'u_ref', 'F_ref', 'quadrature'),
-}
-
-
-def default_config_file() -> str:
-    """Path of ``panto_control/config/feedforward.yaml``."""
-    return os.path.join(package_share('panto_control'), 'config', 'feedforward.yaml')
-
-
-def default_reference_file() -> str:
-    """Path of the shipped reference feedforward ``config/feedforward_reference.csv``."""
-    return reference_feedforward_file()
-
-
-def load_config(path: str | None = None, **overrides) -> FeedforwardConfig:
-    """Read and validate a feedforward YAML file (default: the package's feedforward.yaml).
-
-    The file has the sections ``problem`` (horizon [s], dt [s], u_initial [N], projection),
-    ``cost`` (Q_T, Q_z, Q_u, Q_F, z_ref, u_ref, F_ref, quadrature) and ``optimizer``
-    (:class:`panto_control.optimizer.OptimizerSettings` fields); missing keys keep the
-    defaults, unknown keys are errors. ``overrides`` (flat names, ``None`` ignored) win.
-
-    Raises
-    ------
-    ConfigError
-        With the file name, the key and the broken rule.
-    """
-    import yaml
-
-    path = path or default_config_file()
-    if not os.path.isfile(path):
-        raise ConfigError(f'feedforward config {path!r} does not exist')
-    try:
-        with open(path, encoding='utf-8') as stream:
-            document = yaml.safe_load(stream)
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ConfigError(f'feedforward config {path!r} cannot be read: {exc}') from None
-    except yaml.YAMLError as exc:
-        text = str(exc).replace('\n', ' ')
-        raise ConfigError(f'feedforward config {path!r} is not valid YAML: {text}') from None
-    document = {} if document is None else document
-    if not isinstance(document, dict):
-        raise ConfigError(f'feedforward config {path!r}: expected a mapping with the sections '
-                          f'{", ".join(list(_SECTIONS) + ["optimizer"])}')
-    unknown = sorted(set(document) - set(_SECTIONS) - {'optimizer'})
-    if unknown:
-        raise ConfigError(f'feedforward config {path!r}: unknown section(s) '
-                          f'{", ".join(map(str, unknown))}; known: '
-                          f'{", ".join(list(_SECTIONS) + ["optimizer"])}')
-    values = {}
-    for section, keys in _SECTIONS.items():
-        entries = document.get(section) or {}
-        if not isinstance(entries, dict):
-            raise ConfigError(f'feedforward config {path!r}: section {section!r} must be a '
-                              f'mapping')
-        bad = sorted(set(entries) - set(keys))
-        if bad:
-            raise ConfigError(f'feedforward config {path!r}: unknown key(s) '
-                              f'{", ".join(f"{section}.{k}" for k in map(str, bad))}; known: '
-                              f'{", ".join(keys)}')
-        values.update(entries)
-    opt_entries = document.get('optimizer') or {}
-    if not isinstance(opt_entries, dict):
-        raise ConfigError(f'feedforward config {path!r}: section \'optimizer\' must be a '
-                          f'mapping')
-    try:
-        values['optimizer'] = OptimizerSettings.from_dict(opt_entries)
-        config = FeedforwardConfig(**values)
-        return config.replace(**overrides)
-    except SettingsError as exc:
-        raise ConfigError(f'feedforward config {path!r}: optimizer.{exc}') from None
-    except ConfigError as exc:
-        raise ConfigError(f'feedforward config {path!r}: {exc}') from None
-
-
-# ---------------------------------------------------------------------------- problems
 class PantographOCP:
     """The discrete pantograph feedforward problem: cost and exact adjoint gradient of u.
 
     Parameters
     ----------
-    params : panto_sim.params.PantographParameters
-        Model parameter set (its own dt/duration are ignored; ``config`` sets the grid).
+    params : panto_sim.model.params.PantographParameters
+        Model parameter set (its own dt/duration are ignored; ``config`` sets the grids).
     config : FeedforwardConfig
-        Weights, references, horizon, dt, quadrature and projection switch.
+        Weights, references, horizon T, control_dt, dt, quadrature and projection switch.
+    z0 : ndarray, shape (8,), optional
+        Initial state [rad, m, rad/s, m/s]; used as given (a measured state lies on the
+        constraint manifold already). Default: the parameter set's projected initial state.
+    support : tuple of ndarray, optional
+        ``(s_stage, sd_stage)``, each (M, 3): support displacement [m] and velocity [m/s]
+        at the stage times t_j, t_j + dt/2, t_j + dt of every integration step. Default:
+        eq. (1) from ``t0``.
+    t0 : float
+        Start time of the horizon [s] for the default support.
+    partition : tuple of ndarray, optional
+        ``(dep, ind)`` coordinate partition at z0 (int64, 2 each); default: the best
+        conditioned one (:func:`panto_sim.model.integrator.choose_partition`).
+
+    Attributes
+    ----------
+    N, M, substeps : int
+        Control values, integration steps, integration steps per control interval (M = N n).
+    dt, control_dt : float
+        Integration and control step [s].
 
     Notes
     -----
-    Implements the problem protocol of :func:`panto_control.optimizer.minimize`:
+    Implements the problem protocol of :func:`panto_control.ocp.optimizer.minimize`:
     ``cost(u)`` (forward sweep only), ``cost_and_gradient(u)`` (forward sweep with the
-    exact step Jacobians, then the discrete adjoint of :mod:`panto_control.adjoint`) and
-    ``build_preconditioner()``. The node quadratures (``trapezoid``, the default, and
-    ``left``; projected or plain RK4) run on the simulator's kernels :func:`panto_sim.kernels.simulate_loop` and
-    :func:`panto_sim.kernels.simulate_sensitivities`; the ``rk4`` quadrature on
-    :mod:`panto_control.sweeps`.
+    exact step Jacobians, then the discrete adjoint) and ``build_preconditioner()``. The
+    node quadratures (``trapezoid``, the default, and ``left``) run on the simulator's
+    :func:`panto_sim.model.kernels.simulate_loop` and on
+    :func:`panto_control.ocp.sensitivities.simulate_sensitivities`; the ``rk4`` quadrature
+    on :func:`panto_control.ocp.sweeps.stage_sweep`.
     """
 
-    def __init__(self, params, config: FeedforwardConfig):
-        from panto_sim.model import kernels
-        from panto_sim.model.integrator import Integrator, support_stages
-
-        self._kernels = kernels
+    def __init__(self, params, config: FeedforwardConfig, z0=None, support=None,
+                 t0: float = 0.0, partition=None):
         self.params = params
         self.config = config
         self.dt = config.dt
+        self.control_dt = config.control_dt
+        self.substeps = config.substeps
         self.N = config.steps
+        self.M = self.N * self.substeps
         self.projection = config.projection
         self.cost_function = config.cost()
-        self.integrator = Integrator(params, dt=self.dt)   # z0 is projected in any case
-        self.s_stage, self.sd_stage = support_stages(params, self.dt, self.N)
-        n = N_STATE
-        self._Z = np.empty((self.N + 1, n))
-        self._F = np.empty(self.N + 1)
-        self._viol = np.empty((self.N + 1, 2))
-        self._dF = np.empty((self.N + 1, n))
-        self._Jz = np.empty((self.N, n, n))
-        self._Ju = np.empty((self.N, n))
-        self._phi = np.empty((self.N, n))
-        self._psi = np.empty(self.N)
-        self._lam = np.empty((self.N + 1, n))
+        self._integrator = Integrator(params, dt=self.dt)   # z0 is projected in any case
+        self.P = self._integrator.P
+        n, M = N_STATE, self.M
+        self._Z = np.empty((M + 1, n))
+        self._F = np.empty(M + 1)
+        self._viol = np.empty((M + 1, 2))
+        self._dF = np.empty((M + 1, n))
+        self._Jz = np.empty((M, n, n))
+        self._Ju = np.empty((M, n))
+        self._phi = np.empty((M, n))
+        self._psi_step = np.zeros(M)
+        self._lam = np.empty((M + 1, n))
         self.n_cost = 0
         self.n_gradient = 0
+        self.set_initial_state(z0, partition)
+        self.set_support(*(support or support_stages(params, self.dt, M, t0)))
+
+    # -- set-up (initial state, support preview) ---------------------------------------
+    def set_initial_state(self, z0=None, partition=None) -> None:
+        """Start the horizon from z0 (8,) (None: the parameter set's initial state)."""
+        if z0 is None:
+            self.z0 = self._integrator.z0
+            dep, ind = self._integrator.dep, self._integrator.ind
+        else:
+            self.z0 = np.array(z0, dtype=np.float64)
+            if self.z0.shape != (N_STATE,) or not np.all(np.isfinite(self.z0)):
+                raise ValueError(f'z0 must be {N_STATE} finite numbers, got {z0!r}')
+            dep, ind = partition if partition is not None else choose_partition(self.z0[:4])
+        self._dep0 = np.array(dep, dtype=np.int64)
+        self._ind0 = np.array(ind, dtype=np.int64)
+
+    def set_support(self, s_stage, sd_stage) -> None:
+        """Support s [m], s_dot [m/s] at the stage times of each integration step, (M, 3)."""
+        s_stage = np.array(s_stage, dtype=np.float64)
+        sd_stage = np.array(sd_stage, dtype=np.float64)
+        if s_stage.shape != (self.M, 3) or sd_stage.shape != (self.M, 3):
+            raise ValueError(f'support samples must have shape ({self.M}, 3), got '
+                             f'{s_stage.shape} and {sd_stage.shape}')
+        self.s_stage, self.sd_stage = s_stage, sd_stage
 
     @property
     def size(self) -> int:
@@ -419,6 +145,10 @@ class PantographOCP:
         """u^0: the constant ``config.u_initial`` [N], shape (N,)."""
         return np.full(self.N, self.config.u_initial)
 
+    def hold(self, u) -> np.ndarray:
+        """u on the integration grid: each u_k repeated over its n steps, shape (M,)."""
+        return np.repeat(self._check(u), self.substeps)
+
     def _check(self, u) -> np.ndarray:
         u = np.ascontiguousarray(u, dtype=np.float64)
         if u.shape != (self.N,):
@@ -427,43 +157,42 @@ class PantographOCP:
 
     # -- forward sweeps (step 1) ---------------------------------------------------------
     def _sweep(self, u, with_jac):
-        """Run the forward sweep into the buffers; returns (status, step, rk4 running cost)."""
-        integ = self.integrator
+        """Forward sweep of the held u into the buffers: (status, step, rk4 running cost)."""
         c = self.cost_function
-        args = (integ.P, integ.z0, u, self.s_stage, self.sd_stage, self.dt, integ.dep,
-                integ.ind)
+        args = (self.P, self.z0, self.hold(u), self.s_stage, self.sd_stage, self.dt,
+                self._dep0.copy(), self._ind0.copy(), self.projection)
         if c.quadrature == 'rk4':
-            from panto_control.ocp.sweeps import stage_sweep
-            return stage_sweep(*args, self.projection, c.Q_z, c.z_ref, c.Q_u, c.u_ref,
-                               c.Q_F, c.F_ref, with_jac, self._Z, self._F, self._dF,
-                               self._Jz, self._Ju, self._phi, self._psi)
+            return stage_sweep(*args, c.Q_z, c.z_ref, c.Q_u, c.u_ref, c.Q_F, c.F_ref,
+                               with_jac, self._Z, self._F, self._dF, self._Jz, self._Ju,
+                               self._phi, self._psi_step)
         if not with_jac:
-            status, k = self._kernels.simulate_loop(*args, self.projection, self._Z,
-                                                    self._F, self._viol)
+            status, k = kernels.simulate_loop(*args, self._Z, self._F, self._viol)
         else:
-            status, k = self._kernels.simulate_sensitivities(
-                *args, self.projection, self._Z, self._F, self._dF, self._Jz, self._Ju)
+            status, k = simulate_sensitivities(*args, self._Z, self._F, self._dF, self._Jz,
+                                               self._Ju)
         return status, k, 0.0
 
     def _total(self, u, running) -> float:
         """J from the buffers (``running`` = RK4-stage running cost for that quadrature)."""
         c = self.cost_function
         if c.quadrature == 'rk4':
-            dzN = self._Z[self.N] - c.z_ref
-            return running + 0.5 * float(np.sum(c.Q_T * dzN * dzN))              # eq. (89)
-        return c.value(self._Z, u, self._F, self.dt)
+            dzM = self._Z[self.M] - c.z_ref
+            return running + 0.5 * float(np.sum(c.Q_T * dzM * dzM))              # eq. (89)
+        return c.value(self._Z, u, self._F, self.dt, self.control_dt)
+
+    def _failed(self, status, k):
+        return SimulationError(status, k, k * self.dt)
 
     def simulate(self, u):
-        """Forward sweep: states Z (N+1, 8) and contact force F (N+1,) [N] at the nodes.
+        """Forward sweep from z0: states Z (M+1, 8) and contact force F (M+1,) [N] on the
+        integration grid.
 
-        Raises panto_sim.integrator.SimulationError if the integration fails.
+        Raises panto_sim.model.integrator.SimulationError if the integration fails.
         """
-        from panto_sim.model.integrator import SimulationError
-
         u = self._check(u)
         status, k, _ = self._sweep(u, False)
-        if status != self._kernels.STATUS_OK:
-            raise SimulationError(status, k, k * self.dt)
+        if status != kernels.STATUS_OK:
+            raise self._failed(status, k)
         return self._Z.copy(), self._F.copy()
 
     def cost(self, u) -> float:
@@ -471,139 +200,79 @@ class PantographOCP:
         u = self._check(u)
         self.n_cost += 1
         status, _, running = self._sweep(u, False)
-        if status != self._kernels.STATUS_OK or not np.all(np.isfinite(self._F)):
+        if status != kernels.STATUS_OK or not np.all(np.isfinite(self._F)):
             return math.inf
         return self._total(u, running)
 
     def cost_and_gradient(self, u):
         """J(u) and the exact gradient dJ/du (N,) by the discrete adjoint (steps 1-3).
 
-        Raises panto_sim.integrator.SimulationError if the integration fails.
+        Raises panto_sim.model.integrator.SimulationError if the integration fails.
         """
-        from panto_sim.model.integrator import SimulationError
-
-        from panto_control.ocp.adjoint import adjoint_gradient, backward_sweep
-
         u = self._check(u)
         self.n_gradient += 1
         status, k, running = self._sweep(u, True)                                 # step 1
-        if status != self._kernels.STATUS_OK:
-            raise SimulationError(status, k, k * self.dt)
+        if status != kernels.STATUS_OK:
+            raise self._failed(status, k)
         J = self._total(u, running)
         c = self.cost_function
         if c.quadrature == 'rk4':
-            eta = c.Q_T * (self._Z[self.N] - c.z_ref)                             # eq. (78)
-            G = np.empty(self.N)
-            backward_sweep(self._Jz, self._Ju, eta, self._phi, self._psi, self._lam,
-                           G)                                                      # steps 2-3
-            return J, G
-        return J, adjoint_gradient(c, self._Z, u, self._F, self._dF, self._Jz, self._Ju,
-                                   self.dt)                                        # steps 2-3
+            phi, eta = self._phi, c.Q_T * (self._Z[self.M] - c.z_ref)            # eq. (78)
+            psi = np.zeros(self.N)               # the control term is in psi_step here
+        else:
+            phi, psi, eta = c.partials(self._Z, u, self._F, self._dF, self.dt,
+                                       self.control_dt)                           # eq. (78)
+        G = np.empty(self.N)
+        backward_sweep(self._Jz, self._Ju, np.ascontiguousarray(eta),
+                       np.ascontiguousarray(phi), self._psi_step, np.ascontiguousarray(psi),
+                       self._lam, G)                                              # steps 2-3
+        return J, G
 
     def build_preconditioner(self):
         """Spectral preconditioner from the step Jacobians of the last gradient sweep.
 
         The problem is nearly linear time-invariant (the support moves by ~1 cm), so its
-        Hessian is close to the Gauss-Newton Toeplitz matrix dt [Q_u I + T_F^T Q_F T_F +
-        sum_i T_i^T Q_z,i T_i], T being the convolutions by the impulse responses u -> F and
-        u -> z_i. Those responses are computed exactly (tangent sweep of the step Jacobians
-        from u_0, :func:`panto_control.adjoint.impulse_response`); the Toeplitz matrix is
-        embedded in a circulant of length 2N (zero padding) with the symbol m(omega) =
-        dt [Q_u + Q_F |H_F|^2 + sum_i Q_z,i |H_i|^2], which is inverted by FFT
-        (:class:`panto_control.optimizer.SpectralPreconditioner`). The search direction
-        stays the (preconditioned) adjoint gradient; only the metric of CG changes.
+        Hessian is close to the Gauss-Newton Toeplitz matrix of the control grid,
+        T_c Q_u I + dt [T_F^T Q_F T_F + sum_i T_i^T Q_z,i T_i], T mapping the controls to
+        the force and the states z_i on the integration grid. T is the convolution by the
+        response h to one control pulse (held over n steps), computed exactly (tangent sweep
+        of the step Jacobians from u_0, :func:`panto_control.ocp.adjoint.impulse_response`).
+        On the control grid its symbol is the sum over the n polyphase components h_r[k] =
+        h[k n + r]: m(omega) = dt [n Q_u + Q_F sum_r |H_F,r|^2 + sum_i Q_z,i sum_r |H_i,r|^2]
+        (zero-padded to a circulant of length 2N, inverted by FFT in
+        :class:`panto_control.ocp.preconditioner.SpectralPreconditioner`). The search
+        direction stays the (preconditioned) adjoint gradient; only the metric of CG changes.
         """
-        from panto_control.ocp.adjoint import impulse_response
-        from panto_control.ocp.optimizer import SpectralPreconditioner
-
-        c = self.cost_function
-        X = np.empty((self.N + 1, N_STATE))
-        H = np.empty(self.N + 1)
-        impulse_response(self._Jz, self._Ju, self._dF, 0, X, H)
+        c, n, M = self.cost_function, self.substeps, self.M
+        X = np.empty((M + 1, N_STATE))
+        H = np.empty(M + 1)
+        impulse_response(self._Jz, self._Ju, self._dF, 0, n, X, H)
         L = 2 * self.N
-        hF = np.fft.rfft(H[:self.N], L)
-        hz = np.fft.rfft(X[:self.N], L, axis=0)
-        symbol = self.dt * (c.Q_u + c.Q_F * np.abs(hF) ** 2 + (np.abs(hz) ** 2) @ c.Q_z)
+        hF = np.fft.rfft(H[:M].reshape(self.N, n), L, axis=0)
+        hz = np.fft.rfft(X[:M].reshape(self.N, n, N_STATE), L, axis=0)
+        power_F = np.sum(np.abs(hF) ** 2, axis=1)
+        power_z = np.sum(np.abs(hz) ** 2, axis=1)
+        symbol = self.dt * (n * c.Q_u + c.Q_F * power_F + power_z @ c.Q_z)
         return SpectralPreconditioner(symbol, self.N, length=L)
 
     def evaluate(self, u) -> dict:
-        """Cost J, its parts and the contact-force mean and std [N] over the N+1 nodes.
+        """Cost J, its parts, the controllable part and contact-force statistics [N].
 
         Parts (``state``, ``control``, ``force``, ``terminal``) are those of the node
-        quadrature; for ``quadrature: rk4`` J is the RK4-stage value and ``state`` + ``force``
-        are replaced by ``running_state_force``.
+        quadrature; ``controllable`` = control + force (the part of J the control changes
+        most; the state term about z~ = 0 is nearly constant). For ``quadrature: rk4`` J is
+        the RK4-stage value and ``state`` + ``force`` are replaced by
+        ``running_state_force``. ``F_mean``/``F_std`` are over the M+1 integration nodes
+        (grid ``dt``), ``F_std_control_nodes`` over the N+1 control nodes.
         """
         u = self._check(u)
         Z, F = self.simulate(u)
-        parts = self.cost_function.evaluate(Z, u, F, self.dt)
+        parts = self.cost_function.evaluate(Z, u, F, self.dt, self.control_dt)
+        parts['controllable'] = parts['control'] + parts['force']
         if self.cost_function.quadrature == 'rk4':
             parts = {'J': self.cost(u), 'control': parts['control'],
-                     'terminal': parts['terminal']}
+                     'terminal': parts['terminal'], 'controllable': parts['controllable']}
             parts['running_state_force'] = parts['J'] - parts['control'] - parts['terminal']
-        parts.update(F_mean=float(F.mean()), F_std=float(F.std()))
+        parts.update(F_mean=float(F.mean()), F_std=float(F.std()), dt=self.dt,
+                     F_std_control_nodes=float(F[::self.substeps].std()))
         return parts
-
-
-class LinearOCP:
-    """A linear discrete system with the same cost form, for verification.
-
-    z_{k+1} = A z_k + B u_k + w_k, F_k = C z_k + D_k, cost of :class:`QuadraticCost`.
-
-    Parameters
-    ----------
-    A : ndarray, shape (n, n)
-        Step matrix (e.g. the RK4 map of a linear ODE).
-    B : ndarray, shape (n,)
-        Input column of the step.
-    C : ndarray, shape (n,)
-        Force output row.
-    z0 : ndarray, shape (n,)
-    cost : QuadraticCost
-    dt : float
-    N : int
-    w : ndarray, shape (N, n), optional
-        Known disturbance per step (default zero).
-    D : ndarray, shape (N+1,), optional
-        Known force offset per node (default zero).
-    """
-
-    def __init__(self, A, B, C, z0, cost: QuadraticCost, dt, N, w=None, D=None):
-        self.A = np.asarray(A, dtype=float)
-        self.B = np.asarray(B, dtype=float)
-        self.C = np.asarray(C, dtype=float)
-        self.z0 = np.asarray(z0, dtype=float)
-        self.cost_function = cost
-        self.dt = float(dt)
-        self.N = int(N)
-        n = self.A.shape[0]
-        self.w = np.zeros((self.N, n)) if w is None else np.asarray(w, dtype=float)
-        self.D = np.zeros(self.N + 1) if D is None else np.asarray(D, dtype=float)
-        self._Jz = np.ascontiguousarray(np.broadcast_to(self.A, (self.N, n, n)))
-        self._Ju = np.ascontiguousarray(np.broadcast_to(self.B, (self.N, n)))
-        self._dF = np.ascontiguousarray(np.broadcast_to(self.C, (self.N + 1, n)))
-
-    @property
-    def size(self) -> int:
-        return self.N
-
-    def simulate(self, u):
-        """States Z (N+1, n) and outputs F (N+1,)."""
-        Z = np.empty((self.N + 1, self.A.shape[0]))
-        Z[0] = self.z0
-        for k in range(self.N):
-            Z[k + 1] = self.A @ Z[k] + self.B * u[k] + self.w[k]
-        return Z, Z @ self.C + self.D
-
-    def cost(self, u) -> float:
-        u = np.asarray(u, dtype=float)
-        Z, F = self.simulate(u)
-        return self.cost_function.value(Z, u, F, self.dt)
-
-    def cost_and_gradient(self, u):
-        from panto_control.ocp.adjoint import adjoint_gradient
-
-        u = np.asarray(u, dtype=float)
-        Z, F = self.simulate(u)
-        J = self.cost_function.value(Z, u, F, self.dt)
-        return J, adjoint_gradient(self.cost_function, Z, u, F, self._dF, self._Jz, self._Ju,
-                                   self.dt)

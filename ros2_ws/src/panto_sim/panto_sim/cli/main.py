@@ -2,7 +2,7 @@
 
 The commands are found through the entry-point group :data:`GROUP`: each package names its
 command modules in its ``setup.py``, so panto_sim knows nothing of the commands that
-panto_control adds. A command module defines
+the packages built on it add. A command module defines
 
 * ``NAME``, ``HELP`` and optionally ``ORDER`` (position in ``panto --help``, default 100);
 * ``register(subparsers)``: adds its parser and ``set_defaults(func=run)``;
@@ -52,7 +52,8 @@ def main(argv=None) -> int:
     try:
         return int(func(args) or 0)
     except CliError as exc:
-        print(f'panto {args.command}: error: {one_line(exc)}', file=sys.stderr)
+        kind = '' if exc.code == 130 else 'error: '      # 130: interrupted by the user
+        print(f'panto {args.command}: {kind}{one_line(exc)}', file=sys.stderr)
         return exc.code
     except KeyboardInterrupt:
         print(f'panto {args.command}: interrupted', file=sys.stderr)
