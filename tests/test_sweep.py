@@ -23,7 +23,7 @@ import numpy as np
 import pytest
 
 from panto_sim.cli.main import main as panto
-from panto_sim.formats.feedforward import read_feedforward, reference_feedforward_file
+from panto_sim.formats.feedforward import FeedforwardFileError, read_feedforward
 from panto_sim.model.integrator import Integrator, simulate, support_stages
 from panto_sim.model.params import load_parameters
 
@@ -31,6 +31,7 @@ from panto_control.controllers.closed_loop import (ControllerContext, Feedforwar
                                                    build_controller, force_statistics,
                                                    run_closed_loop, uncontrolled_force)
 from panto_control.controllers.pid import ContactForcePid
+from panto_control.controllers.registry import reference_feedforward_file
 from panto_control.sweep import isolation
 from panto_control.sweep.cases import expand
 from panto_control.sweep.results import JOURNAL, Journal, read_table
@@ -78,8 +79,10 @@ def test_feedforward_is_held_on_its_own_grid():
     held = np.repeat(feedforward.u[:100], 5)
     assert np.array_equal(loop.u, held)
     assert np.array_equal(loop.force, simulate(params, u=held).contact_force)
-    with pytest.raises(ValueError, match='covers'):
-        FeedforwardPlayer(feedforward, duration=20.0)
+    with pytest.raises(FeedforwardFileError, match='covers'):
+        FeedforwardPlayer(feedforward, dt=0.004, steps=5000)      # 20 s from a 10 s file
+    with pytest.raises(FeedforwardFileError, match='not a whole number'):
+        FeedforwardPlayer(feedforward, dt=0.003, steps=100)
 
 
 @pytest.mark.unit

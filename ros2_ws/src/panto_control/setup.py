@@ -42,6 +42,8 @@ setup(
         'panto.controllers': [
             'feedforward = panto_control.controllers.registry:FEEDFORWARD',
             'pid = panto_control.controllers.registry:PID'],
+        # closed-loop controllers of `panto sweep` beyond its built-in ones (ControllerType)
+        'panto.closed_loop_controllers': [],
         'panto.node_settings': [
             'feedforward = panto_control.nodes.feedforward:SETTING_NAMES',
             'contact_force_pid = panto_control.nodes.contact_force_pid:PID_PARAMETERS'],

@@ -6,7 +6,7 @@
 1. the contact force F_k = F(z_k, s_k, s_dot_k) of eq. (88) at t_k = k dt is "published";
 2. the controller answers with a command for the same step (the PID node answers the force
    of step k with the stamp of step k, so its u_k is computed from F_k; the feedforward node
-   publishes u_k = u(t_k) from its file);
+   publishes its file's u of the control interval holding t_k, :meth:`Feedforward.held`);
 3. the simulator's :class:`~panto_sim.hil.core.CommandGate` saturates it to +-u_max (a
    rejected, non-finite command holds the last one: the lockstep policy ``hold``);
 4. u_k is held over [t_k, t_k + dt) in all four RK4 stages (:meth:`Integrator.step`).
@@ -18,15 +18,15 @@ node set).
 
 Controllers are objects with ``command(k, t, force, state) -> u`` (step index, t_k [s],
 measured F_k [N], full state z_k (8,) [rad, m, rad/s, m/s]; returns u [N]). They are built
-by name from :data:`BUILTIN_CONTROLLERS` or :data:`EXTERNAL_CONTROLLERS` (``'mpc'`` is added
-there as one line ``'mpc': 'panto_control.controllers.mpc:CONTROLLER'``, a
-:class:`ControllerType`). A factory receives a :class:`ControllerContext`: the grid, the
-controller's own model parameters (never the plant's) and a preview of the support.
+by name from :data:`BUILTIN_CONTROLLERS` or from a :class:`ControllerType` registered in the
+entry-point group :data:`ENTRY_POINT_GROUP` of a package's setup.py (the MPC: one line
+``'mpc = panto_control.controllers.mpc:CLOSED_LOOP'``). A factory receives a
+:class:`ControllerContext`: the grid, the controller's own model parameters (never the
+plant's) and a preview of the support.
 """
 
 from __future__ import annotations
 
-import importlib
 import math
 from dataclasses import dataclass, field, fields
 from typing import Callable
@@ -93,8 +93,8 @@ class ControllerType:
 
 
 BUILTIN_CONTROLLERS: dict = {}
-#: Controllers of other modules, imported on first use: name -> 'module:attribute'.
-EXTERNAL_CONTROLLERS: dict = {}
+#: Entry-point group of the closed-loop controllers of other modules (each a ControllerType).
+ENTRY_POINT_GROUP = 'panto.closed_loop_controllers'
 
 
 def _register(kind: ControllerType) -> ControllerType:
@@ -102,18 +102,24 @@ def _register(kind: ControllerType) -> ControllerType:
     return kind
 
 
+def _registered() -> dict:
+    from importlib.metadata import entry_points
+
+    return {entry.name: entry for entry in entry_points(group=ENTRY_POINT_GROUP)}
+
+
 def controller_names() -> list:
     """Every registered controller name."""
-    return sorted(set(BUILTIN_CONTROLLERS) | set(EXTERNAL_CONTROLLERS))
+    return sorted(set(BUILTIN_CONTROLLERS) | set(_registered()))
 
 
 def controller_type(name: str) -> ControllerType:
     """The :class:`ControllerType` of ``name``; ValueError naming the known ones."""
     if name in BUILTIN_CONTROLLERS:
         return BUILTIN_CONTROLLERS[name]
-    if name in EXTERNAL_CONTROLLERS:
-        module, _, attribute = EXTERNAL_CONTROLLERS[name].partition(':')
-        return getattr(importlib.import_module(module), attribute)
+    registered = _registered()
+    if name in registered:
+        return registered[name].load()
     raise ValueError(f'unknown controller {name!r}; known: {", ".join(controller_names())}')
 
 
@@ -157,16 +163,15 @@ class NoControl:
 
 
 class FeedforwardPlayer:
-    """Plays an offline u(t) by zero-order hold on the file's own grid (any plant dt)."""
+    """Plays an offline u(t): each control value held over its control_dt / dt plant steps
+    (:meth:`Feedforward.held`, the feedforward node's rule; FeedforwardFileError unless the
+    grids divide and the file covers the run)."""
 
-    def __init__(self, feedforward, duration: float):
-        if feedforward.horizon < duration * (1.0 - GRID_RTOL):
-            raise ValueError(f'the feedforward covers {feedforward.horizon:g} s, the run '
-                             f'needs {duration:g} s')
-        self.feedforward = feedforward
+    def __init__(self, feedforward, dt: float, steps: int):
+        self.u = feedforward.held(dt, steps)
 
     def command(self, k, t, force, state):
-        return self.feedforward.value_at(t)
+        return float(self.u[k])
 
 
 class PidController:
@@ -180,10 +185,12 @@ class PidController:
 
 
 def _build_feedforward(context, settings):
-    from panto_sim.formats.feedforward import read_feedforward, reference_feedforward_file
+    from panto_sim.formats.feedforward import read_feedforward
 
-    return FeedforwardPlayer(read_feedforward(settings['file'] or
-                                              reference_feedforward_file()), context.duration)
+    from panto_control.controllers.registry import reference_feedforward_file
+
+    return FeedforwardPlayer(read_feedforward(settings['file'] or reference_feedforward_file()),
+                             context.dt, context.steps)
 
 
 def _build_pid(context, settings):
@@ -194,15 +201,16 @@ def _build_optimal_feedforward(context, settings):
     """Optimize the feedforward (adjoint CG, paper Sect. 6.4) for a model, then play it."""
     from panto_sim.formats.feedforward import Feedforward
 
+    from panto_control.ocp.config import load_config
     from panto_control.ocp.design import optimize_feedforward
-    from panto_control.ocp.problem import load_config
 
     params = context.plant if settings['knowledge'] == 'plant' else context.model
     config = load_config(settings['config'] or None, horizon=context.duration,
                          max_iter=settings['max_iter'] or None)
     design = optimize_feedforward(params, config)
-    player = Feedforward(dt=config.dt, u=np.asarray(design.result.u, dtype=float))
-    return FeedforwardPlayer(player, context.duration)
+    player = Feedforward(dt=design.problem.control_dt,
+                         u=np.asarray(design.result.u, dtype=float))
+    return FeedforwardPlayer(player, context.dt, context.steps)
 
 
 _register(ControllerType('none', lambda context, settings: NoControl(),
