@@ -22,20 +22,24 @@ import time
 import numpy as np
 import pytest
 
-from panto_sim.cli.main import main as panto
-from panto_sim.formats.feedforward import FeedforwardFileError, read_feedforward
-from panto_sim.model.integrator import Integrator, simulate, support_stages
-from panto_sim.model.params import load_parameters
-
-from panto_control.controllers.closed_loop import (ControllerContext, FeedforwardPlayer,
-                                                   build_controller, force_statistics,
-                                                   run_closed_loop, uncontrolled_force)
+from panto_control.controllers.closed_loop import (
+    ControllerContext,
+    FeedforwardPlayer,
+    build_controller,
+    force_statistics,
+    run_closed_loop,
+    uncontrolled_force,
+)
 from panto_control.controllers.pid import ContactForcePid
 from panto_control.controllers.registry import reference_feedforward_file
 from panto_control.sweep import isolation
 from panto_control.sweep.cases import expand
 from panto_control.sweep.results import JOURNAL, Journal, read_table
 from panto_control.sweep.spec import SpecError, load_spec, parse_spec
+from panto_sim.cli.main import main as panto
+from panto_sim.formats.feedforward import FeedforwardFileError, read_feedforward
+from panto_sim.model.integrator import Integrator, simulate, support_stages
+from panto_sim.model.params import load_parameters
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 PANTO = [sys.executable, '-m', 'panto_sim.cli.main', 'sweep']
@@ -193,6 +197,10 @@ BAD_SPECS = {
     'bad choice': ("controllers: [{name: optimal_feedforward, knowledge: oracle}]\n",
                    'must be one of model, plant'),
     'bad grid': ("controllers: [none]\nrun: {dt: 0.003, duration: 1.0}\n", 'whole number'),
+    'feedforward grid': ("controllers: [feedforward]\nrun: {dt: 0.003, duration: 3.0}\n",
+                         'control_dt = 0.02 s is not a whole number of simulation steps'),
+    'feedforward horizon': ("controllers: [feedforward]\nrun: {dt: 0.002, duration: 12.0}\n",
+                            'feedforward covers 10 s'),
 }
 
 

@@ -33,12 +33,11 @@ from typing import Callable
 
 import numpy as np
 
+from panto_control.controllers.pid import ContactForcePid
 from panto_sim.hil.core import CommandGate
 from panto_sim.model.integrator import Integrator, support_stages
 from panto_sim.model.params import PantographParameters
 from panto_sim.report.stats import compare, force_stats
-
-from panto_control.controllers.pid import ContactForcePid
 
 #: Relative tolerance for control_dt being a whole multiple of dt.
 GRID_RTOL = 1e-9
@@ -81,7 +80,8 @@ class ControllerType:
     ``settings`` maps each setting to its default (its type is the default's type);
     ``choices`` maps a setting to its allowed values; ``file_settings`` names the settings
     that are file paths ('' = the shipped default), whose contents enter the content hash
-    of a sweep case.
+    of a sweep case; ``check(settings, dt, duration)`` (optional) refuses settings that
+    cannot run on that grid (ValueError), before any case runs.
     """
 
     name: str
@@ -90,6 +90,7 @@ class ControllerType:
     settings: dict = field(default_factory=dict)
     file_settings: tuple = ()
     choices: dict = field(default_factory=dict)
+    check: Callable | None = None
 
 
 BUILTIN_CONTROLLERS: dict = {}
@@ -184,13 +185,19 @@ class PidController:
         return self.law.update(force)
 
 
-def _build_feedforward(context, settings):
+def _feedforward_file(settings):
+    from panto_control.controllers.registry import reference_feedforward_file
     from panto_sim.formats.feedforward import read_feedforward
 
-    from panto_control.controllers.registry import reference_feedforward_file
+    return read_feedforward(settings['file'] or reference_feedforward_file())
 
-    return FeedforwardPlayer(read_feedforward(settings['file'] or reference_feedforward_file()),
-                             context.dt, context.steps)
+
+def _build_feedforward(context, settings):
+    return FeedforwardPlayer(_feedforward_file(settings), context.dt, context.steps)
+
+
+def _check_feedforward(settings, dt, duration):
+    _feedforward_file(settings).check_fits(dt, duration)
 
 
 def _build_pid(context, settings):
@@ -199,25 +206,34 @@ def _build_pid(context, settings):
 
 def _build_optimal_feedforward(context, settings):
     """Optimize the feedforward (adjoint CG, paper Sect. 6.4) for a model, then play it."""
+    from panto_control.ocp.design import optimize_feedforward
     from panto_sim.formats.feedforward import Feedforward
 
-    from panto_control.ocp.config import load_config
-    from panto_control.ocp.design import optimize_feedforward
-
     params = context.plant if settings['knowledge'] == 'plant' else context.model
-    config = load_config(settings['config'] or None, horizon=context.duration,
-                         max_iter=settings['max_iter'] or None)
-    design = optimize_feedforward(params, config)
+    design = optimize_feedforward(params, _optimizer_config(settings, context.duration))
     player = Feedforward(dt=design.problem.control_dt,
                          u=np.asarray(design.result.u, dtype=float))
     return FeedforwardPlayer(player, context.dt, context.steps)
+
+
+def _optimizer_config(settings, duration):
+    from panto_control.ocp.config import load_config
+
+    return load_config(settings['config'] or None, horizon=duration,
+                       max_iter=settings['max_iter'] or None)
+
+
+def _check_optimal_feedforward(settings, dt, duration):
+    config = _optimizer_config(settings, duration)
+    control_every(dt, config.control_dt)          # its u is held on the plant grid
 
 
 _register(ControllerType('none', lambda context, settings: NoControl(),
                          'no control, u = 0'))
 _register(ControllerType('feedforward', _build_feedforward,
                          'the offline feedforward file held on its grid',
-                         settings={'file': ''}, file_settings=('file',)))
+                         settings={'file': ''}, file_settings=('file',),
+                         check=_check_feedforward))
 _register(ControllerType(
     'pid', _build_pid, 'PID on the contact force, the contact_force_pid node\'s law',
     settings={f.name: getattr(ContactForcePid(), f.name) for f in fields(ContactForcePid)
@@ -227,7 +243,7 @@ _register(ControllerType(
     'optimize the feedforward for the controller model (knowledge: model) or for the case\'s '
     'plant (knowledge: plant, an oracle per operating point), then play it',
     settings={'config': '', 'max_iter': 0, 'knowledge': 'model'}, file_settings=('config',),
-    choices={'knowledge': ('model', 'plant')}))
+    choices={'knowledge': ('model', 'plant')}, check=_check_optimal_feedforward))
 
 
 # ---------------------------------------------------------------------------- the loop

@@ -11,6 +11,7 @@ import os
 import numpy as np
 
 from panto_control.sweep.cases import STATUS_OK
+from panto_control.sweep.results import record_phrase
 
 
 def _pyplot():
@@ -30,7 +31,7 @@ def reduction_plots(spec, rows, directory) -> list:
     """One PNG per varied parameter: reduction [%] against it, a series per controller."""
     plt = _pyplot()
     paths = []
-    note = f'continuous record, dt = {spec.run["dt"]:g} s'
+    note = record_phrase(spec.run['dt']).split(':')[0] + f', dt = {spec.run["dt"]:g} s'
     for name in spec.varied:
         fig, ax = plt.subplots(figsize=(7, 4.5))
         for entry in spec.controllers:
@@ -84,8 +85,8 @@ def heatmaps(spec, rows, directory) -> list:
         ax.set_ylabel(f'{yname} [{spec.base.describe(yname)["unit"]}]')
         ax.set_title(entry.label)
         fig.colorbar(image, ax=ax, label='reduction [%]')
-    fig.suptitle(f'{spec.name}: std reduction lambda_F [%] (continuous record, '
-                 f'dt = {spec.run["dt"]:g} s)')
+    fig.suptitle(f'{spec.name}: std reduction lambda_F [%] ('
+                 f'{record_phrase(spec.run["dt"]).split(":")[0]}, dt = {spec.run["dt"]:g} s)')
     fig.tight_layout()
     path = os.path.join(directory, f'heatmap_{xname}_{yname}.png')
     fig.savefig(path, dpi=110)

@@ -168,12 +168,20 @@ def read_table(path: str) -> dict:
     return data
 
 
+def record_phrase(dt: float) -> str:
+    """Where the statistics were measured: the record of every integration step of dt."""
+    from panto_sim.report.continuous import CONTINUOUS_DT
+
+    what = 'the continuous record' if dt <= CONTINUOUS_DT else \
+        f'the integration-step record (coarser than the continuous record\'s ' \
+        f'{CONTINUOUS_DT:g} s)'
+    return f'{what}: every integration step, dt = {dt:g} s'
+
+
 def summary_lines(spec, rows: list, total: int) -> list:
     """The summary table: per controller, cases and the reduction / mean-force spread."""
-    dt = spec.run['dt']
     lines = [f'sweep {spec.name}: {len(rows)} of {total} cases have results; statistics of '
-             f'the continuous record (every integration step, dt = {dt:g} s, '
-             f'{spec.run["duration"]:g} s)',
+             f'{record_phrase(spec.run["dt"])}, {spec.run["duration"]:g} s',
              f'{"controller":16s}{"ok":>6s}{"failed":>7s}{"lost":>6s}'
              f'{"reduction % mean":>18s}{"min":>8s}{"median":>8s}{"max":>8s}'
              f'{"mean F [N] min":>16s}{"max":>8s}{"F>=0 % max":>12s}']

@@ -33,11 +33,18 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from panto_sim.model.params import (ParameterError, PantographParameters,
-                                    default_parameter_file, load_parameters)
-
-from panto_control.controllers.closed_loop import (DEFAULT_U_MAX, check_settings,
-                                                   control_every, controller_type)
+from panto_control.controllers.closed_loop import (
+    DEFAULT_U_MAX,
+    check_settings,
+    control_every,
+    controller_type,
+)
+from panto_sim.model.params import (
+    PantographParameters,
+    ParameterError,
+    default_parameter_file,
+    load_parameters,
+)
 
 TOP_KEYS = ('name', 'description', 'base', 'model', 'run', 'controllers', 'grid',
             'monte_carlo')
@@ -237,7 +244,7 @@ def file_digest(path: str) -> str:
         return hashlib.sha256(stream.read()).hexdigest()[:16]
 
 
-def _controllers(source, directory, entries) -> tuple:
+def _controllers(source, directory, entries, run) -> tuple:
     if not isinstance(entries, list) or not entries:
         _fail(source, 'controllers: expected a non-empty list of names or {name: ..., ...}')
     result, labels = [], set()
@@ -262,6 +269,11 @@ def _controllers(source, directory, entries) -> tuple:
                                           settings[key])
             if settings[key]:
                 digests[key] = file_digest(settings[key])
+        if kind.check is not None:
+            try:
+                kind.check(settings, run['dt'], run['duration'])
+            except ValueError as exc:
+                _fail(source, f'controller {label}: {" ".join(str(exc).split())}')
         result.append(ControllerEntry(name, label, settings, digests))
     return tuple(result)
 
@@ -308,7 +320,7 @@ def parse_spec(document, path: str = 'SPEC') -> SweepSpec:
     base_file, base = _parameters(source, directory, 'base', document.get('base'))
     model_file, model = _parameters(source, directory, 'model', document.get('model'))
     run = _run_settings(source, document.get('run'), base)
-    controllers = _controllers(source, directory, document.get('controllers'))
+    controllers = _controllers(source, directory, document.get('controllers'), run)
     grid_entry = document.get('grid') or {}
     if not isinstance(grid_entry, dict):
         _fail(source, 'grid: expected a mapping parameter -> values')
