@@ -19,6 +19,7 @@ import contextlib
 import fcntl
 import os
 import shutil
+import signal
 import socket
 import struct
 import subprocess
@@ -87,20 +88,21 @@ def in_isolation() -> bool:
 
 @contextlib.contextmanager
 def loopback_cluster(port: int, nodes=(('127.0.0.2', 1), ('127.0.0.3', 1)), log_dir='.',
-                     timeout: float = 90.0):
+                     timeout: float = 90.0, attempts: int = 3):
     """A Ray cluster of ``ray start --block`` nodes on loopback addresses (tests, benchmarks).
 
     Run it inside a loopback-only namespace (see :func:`isolated_command`). The first node is
     the head (GCS on ``address:port``); each node gets its CPU count. Token authentication
     with a fresh token, Ray's session files in a private temporary directory (so no other
     Ray user of the machine finds this cluster): yields ``(address, env)``, ``env`` being
-    what a driver needs. Every node is stopped by its process id (SIGTERM, then SIGKILL) at
-    the end and the directory removed.
+    what a driver needs. Each node runs in its own process group; a node that does not come
+    up (Ray gives a raylet a fixed 30 s, too little on a busy machine) is ended and started
+    again, up to ``attempts`` times. At the end every node is stopped by its process id
+    (SIGTERM, then SIGKILL to its group) and the directory removed.
     """
     import secrets
     import tempfile
 
-    ray_cli = os.path.join(os.path.dirname(sys.executable), 'ray')
     scratch = tempfile.mkdtemp(prefix='panto_ray_')     # short: Ray's socket paths
     env = dict(os.environ, RAY_AUTH_MODE='token', RAY_AUTH_TOKEN=secrets.token_hex(32),
                RAY_USAGE_STATS_ENABLED='0', RAY_TMPDIR=scratch)
@@ -110,25 +112,48 @@ def loopback_cluster(port: int, nodes=(('127.0.0.2', 1), ('127.0.0.3', 1)), log_
         for i, (ip, cpus) in enumerate(nodes):
             role = ['--head', f'--port={port}', '--include-dashboard=false'] if i == 0 \
                 else [f'--address={head}']
-            log = open(os.path.join(log_dir, f'ray_node_{ip}.log'), 'w+', encoding='utf-8')
-            procs.append((subprocess.Popen(
-                [ray_cli, 'start', *role, f'--node-ip-address={ip}', f'--num-cpus={cpus}',
-                 '--disable-usage-stats', '--block'], stdout=log, stderr=subprocess.STDOUT,
-                env=env), log))
-            _wait_for_line(procs[-1], 'Ray runtime started', timeout)
+            command = ['start', *role, f'--node-ip-address={ip}', f'--num-cpus={cpus}',
+                       '--disable-usage-stats', '--block']
+            procs.append(_start_node(command, os.path.join(log_dir, f'ray_node_{ip}.log'),
+                                     env, timeout, attempts))
         yield head, env
     finally:
         for proc, _ in reversed(procs):
             if proc.poll() is None:
                 proc.terminate()
-        for proc, log in reversed(procs):
-            try:
-                proc.wait(timeout=60)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.wait()
-            log.close()
+        for entry in reversed(procs):
+            _end_node(entry)
         shutil.rmtree(scratch, ignore_errors=True)
+
+
+def _start_node(command, log_path, env, timeout, attempts):
+    ray_cli = os.path.join(os.path.dirname(sys.executable), 'ray')
+    for attempt in range(1, attempts + 1):
+        log = open(log_path, 'w+', encoding='utf-8')
+        entry = (subprocess.Popen([ray_cli, *command], stdout=log, stderr=subprocess.STDOUT,
+                                  env=env, start_new_session=True), log)
+        try:
+            _wait_for_line(entry, 'Ray runtime started', timeout)
+            return entry
+        except RuntimeError:
+            _end_node(entry, grace=0.0)
+            if attempt == attempts:
+                raise
+
+
+def _end_node(entry, grace: float = 60.0):
+    """Wait ``grace`` s for a node's ``ray start`` to exit, then SIGKILL its process group."""
+    proc, log = entry
+    try:
+        proc.wait(timeout=grace)
+    except subprocess.TimeoutExpired:
+        pass
+    try:
+        os.killpg(proc.pid, signal.SIGKILL)            # the node's daemons left in its group
+    except (ProcessLookupError, PermissionError):
+        pass
+    proc.wait()
+    log.close()
 
 
 def _wait_for_line(entry, text, timeout):

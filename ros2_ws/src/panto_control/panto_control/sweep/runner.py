@@ -14,6 +14,7 @@ cluster's CPUs) cases in flight.
 from __future__ import annotations
 
 import os
+import signal
 import sys
 import time
 from dataclasses import dataclass
@@ -23,6 +24,8 @@ from panto_control.sweep.results import Journal
 
 #: Cases in flight per worker slot (keeps every worker busy while results come back).
 IN_FLIGHT_PER_WORKER = 2
+#: Attempts at starting the local instance (Ray gives its raylet a fixed 30 s to register).
+START_ATTEMPTS = 3
 
 
 @dataclass
@@ -75,6 +78,46 @@ def _run_case_task(case):
     return record
 
 
+def descendants(pid: int) -> list:
+    """Process ids of every descendant of ``pid`` (from /proc), children first."""
+    parents = {}
+    for entry in os.listdir('/proc'):
+        if entry.isdigit():
+            try:
+                with open(f'/proc/{entry}/stat', encoding='ascii', errors='replace') as f:
+                    parents[int(entry)] = int(f.read().rsplit(')', 1)[1].split()[1])
+            except (OSError, ValueError, IndexError):
+                continue
+    found, frontier = [], [pid]
+    while frontier:
+        children = [p for p, parent in parents.items() if parent in frontier]
+        found += children
+        frontier = children
+    return found
+
+
+def _start_local(ray, slots, quiet):
+    """ray.init of the local instance, again (up to START_ATTEMPTS) if its raylet misses
+    Ray's fixed 30 s registration deadline (a busy machine); the processes a failed start
+    left behind are this process's children and are ended by their ids."""
+    from panto_control.sweep.isolation import NODE_ADDRESS
+
+    for attempt in range(1, START_ATTEMPTS + 1):
+        try:
+            ray.init(address='local', num_cpus=slots, _node_ip_address=NODE_ADDRESS, **quiet)
+            return
+        except Exception as exc:  # noqa: BLE001 - Ray raises a bare Exception here
+            if 'timed out during startup' not in str(exc) or attempt == START_ATTEMPTS:
+                raise
+            for pid in reversed(descendants(os.getpid())):
+                try:
+                    os.kill(pid, signal.SIGKILL)
+                except ProcessLookupError:
+                    pass
+            print(f'panto sweep: warning: Ray did not start in time (machine busy?); '
+                  f'trying again ({attempt + 1}/{START_ATTEMPTS})', file=sys.stderr)
+
+
 def start_ray(address, workers):
     """Connect to ``address`` or start the local instance; returns the worker slots."""
     import ray
@@ -86,10 +129,8 @@ def start_ray(address, workers):
         ray.init(address=address, **quiet)
         slots = int(ray.cluster_resources().get('CPU', 1))
     else:
-        from panto_control.sweep.isolation import NODE_ADDRESS
-
         slots = workers or os.cpu_count() or 1
-        ray.init(address='local', num_cpus=slots, _node_ip_address=NODE_ADDRESS, **quiet)
+        _start_local(ray, slots, quiet)
     return min(slots, workers) if workers else slots
 
 
