@@ -103,9 +103,12 @@ def loopback_cluster(port: int, nodes=(('127.0.0.2', 1), ('127.0.0.3', 1)), log_
     import secrets
     import tempfile
 
+    from panto_control.sweep.runner import WORKER_NICENESS
+
     scratch = tempfile.mkdtemp(prefix='panto_ray_')     # short: Ray's socket paths
     env = dict(os.environ, RAY_AUTH_MODE='token', RAY_AUTH_TOKEN=secrets.token_hex(32),
-               RAY_USAGE_STATS_ENABLED='0', RAY_TMPDIR=scratch)
+               RAY_USAGE_STATS_ENABLED='0', RAY_TMPDIR=scratch,
+               RAY_worker_niceness=str(WORKER_NICENESS))
     head = f'{nodes[0][0]}:{port}'
     procs = []
     try:

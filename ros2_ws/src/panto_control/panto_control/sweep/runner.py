@@ -26,6 +26,10 @@ from panto_control.sweep.results import Journal
 IN_FLIGHT_PER_WORKER = 2
 #: Attempts at starting the local instance (Ray gives its raylet a fixed 30 s to register).
 START_ATTEMPTS = 3
+#: Nice value of the local instance's workers. Ray starts workers at 15 (below its daemons);
+#: a sweep's cases are the work itself, and at 15 every other job of a shared machine takes
+#: the cores first (measured: cases 40 % slower than the same loop at 0 beside it).
+WORKER_NICENESS = 0
 
 
 @dataclass
@@ -104,7 +108,8 @@ def _start_local(ray, slots, quiet):
 
     for attempt in range(1, START_ATTEMPTS + 1):
         try:
-            ray.init(address='local', num_cpus=slots, _node_ip_address=NODE_ADDRESS, **quiet)
+            ray.init(address='local', num_cpus=slots, _node_ip_address=NODE_ADDRESS,
+                     _system_config={'worker_niceness': WORKER_NICENESS}, **quiet)
             return
         except Exception as exc:  # noqa: BLE001 - Ray raises a bare Exception here
             if 'timed out during startup' not in str(exc) or attempt == START_ATTEMPTS:
