@@ -45,8 +45,12 @@ def main(argv=None):
                         help='publishers with KEEP_ALL history (block instead of dropping)')
     args = parser.parse_args(argv)
 
+    from panto_sim.ros.node_main import use_fast_heartbeat
+
+    use_fast_heartbeat()            # as the node set's publishers (before rclpy.init)
     import rclpy
     from builtin_interfaces.msg import Time
+    from rclpy.duration import Duration
     from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
     from panto_msgs.msg import ActuatorCommand, CatenaryState, ContactForce, PantographState
     from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -161,10 +165,9 @@ def main(argv=None):
         if args.hold:
             while True:
                 rclpy.spin_once(node, timeout_sec=0.1)
-        else:
-            end = time.monotonic() + 1.0  # keep the writer alive for reliable delivery
-            while time.monotonic() < end:
-                rclpy.spin_once(node, timeout_sec=0.05)
+        else:                         # keep the writers alive until all is delivered
+            for publisher in pubs.values():
+                publisher.wait_for_all_acked(Duration(seconds=30.0))
     except KeyboardInterrupt:
         pass
     finally:
