@@ -24,7 +24,8 @@ subscribers. Publishers do not use KEEP_ALL: a dead but still matched subscriber
 block the simulator's publish calls. The recorder's subscriptions keep all samples (bounded
 by the middleware's resource limits, beyond which a sample is refused, not acknowledged and
 repaired later, never overwritten), and in lockstep the simulator waits for the recorders'
-``/recorder/progress`` (see :mod:`panto_sim.recording.backpressure`), so the plant never
+``/recorder/progress`` (``std_msgs/Header``, not recorded; see
+:mod:`panto_sim.recording.backpressure`), so the plant never
 runs more than a window of steps ahead of what the recorders have written.
 """
 
@@ -51,8 +52,6 @@ TYPES = {
     RUN_INFO_TOPIC: 'std_msgs/msg/String',
     CLOCK_TOPIC: 'rosgraph_msgs/msg/Clock',
 }
-#: The recorder's own topic (not recorded): the newest stamp it has written, per recorder.
-PROGRESS_TYPE = 'std_msgs/msg/Header'
 #: Topics with one message per integration step: the step sequences a recording is checked
 #: for (``/pantograph/state`` and ``/contact_force`` hold steps 0..N, the others 0..N-1).
 STREAM_TOPICS = (STATE_TOPIC, CONTACT_FORCE_TOPIC, SUPPORT_TOPIC, COMMAND_TOPIC)

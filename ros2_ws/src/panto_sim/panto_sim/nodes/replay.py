@@ -11,7 +11,8 @@ log-time (= simulation-time) order, with the QoS the recording stored for each t
 default for the topic when the graph reported none).  Message i is published at wall time
 ``t0 + (t_i - t_first) / rate``. With ``clock`` the node publishes ``/clock``
 (``rosgraph_msgs/Clock``) with each new message time before the messages of that time, so
-nodes with ``use_sim_time`` follow the replay (like ``ros2 bag play --clock``); a recorded ``/clock`` is then not replayed.
+nodes with ``use_sim_time`` follow the replay (like ``ros2 bag play --clock``); a recorded
+``/clock`` is then not replayed.
 """
 
 from __future__ import annotations

@@ -20,12 +20,10 @@ import json
 
 from panto_sim.hil.core import step_of_stamp
 from panto_sim.topics import (COMMAND_TOPIC, CONTACT_FORCE_TOPIC, PLANT_TOPICS, STATE_TOPIC,
-                              STREAM_TOPICS, SUPPORT_TOPIC)
+                              STREAM_TOPICS)
 
 #: Topics holding the plant's own steps 0..K (K = last step published).
 _THROUGH_END = (STATE_TOPIC, CONTACT_FORCE_TOPIC)
-#: Topics holding the inputs of steps 0..min(K, N - 1).
-_INPUTS = (SUPPORT_TOPIC, COMMAND_TOPIC)
 
 
 class StepSequence:
