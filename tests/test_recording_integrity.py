@@ -241,3 +241,44 @@ def test_fast_heartbeat_profile_is_written_unless_the_user_has_one(tmp_path):
     assert mine == {'FASTRTPS_DEFAULT_PROFILES_FILE': str(tmp_path / 'mine.xml')}
     assert use_fast_heartbeat(0.05, environ={'RMW_IMPLEMENTATION': 'rmw_cyclonedds_cpp'}) \
         is None
+
+
+def test_panto_run_fails_on_an_incomplete_recording(tmp_path, capsys):
+    """``panto run``'s check of the finished recording: a warning per incomplete topic and
+    exit code 1; a complete recording passes silently."""
+    from panto_sim.cli.common import CliError
+    from panto_sim.cli.run import check_recording
+
+    session = _session(tmp_path / 'lossy.mcap')
+    session.on_run_info(_run_info(100))
+    for topic, data, k in _messages(range(101)):
+        if not (topic == '/pantograph/state' and 40 <= k < 43):
+            session.record(topic, data, number=k + 1)
+    session.close()
+    with pytest.raises(CliError) as failure:
+        check_recording(str(tmp_path / 'lossy.mcap'))
+    assert failure.value.code == 1 and 'incomplete' in str(failure.value)
+    warnings = capsys.readouterr().err.splitlines()
+    assert any('panto run: warning:' in w and '/pantograph/state: 3 of 101 steps missing' in w
+               and '(steps 40-42)' in w for w in warnings), warnings
+    complete = _session(tmp_path / 'complete.mcap')
+    complete.on_run_info(_run_info(100))
+    for topic, data, k in _messages(range(101)):
+        complete.record(topic, data, number=k + 1)
+    complete.close()
+    check_recording(str(tmp_path / 'complete.mcap'))
+    assert capsys.readouterr().err == ''
+
+
+def test_recording_layer_imports_without_rclpy():
+    import subprocess
+    import sys
+
+    code = ('import sys\n'
+            'import panto_sim.topics, panto_sim.recording.integrity, '
+            'panto_sim.recording.backpressure, panto_sim.recording.session, '
+            'panto_sim.recording.recover, panto_sim.recording.reader, '
+            'panto_sim.recording.resimulate\n'
+            'assert "rclpy" not in sys.modules, sorted(m for m in sys.modules if "rcl" in m)\n')
+    result = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True)
+    assert result.returncode == 0, result.stderr
