@@ -1,11 +1,12 @@
 """``panto report RUN.mcap [--baseline OTHER.mcap]``: contact-force statistics of a run.
 
 Prints mean, standard deviation (population), min, max, mean -/+ 3 sigma and the share of
-time with F >= 0 of the recorded contact force; with a baseline (the uncontrolled run) also
-the changes of the paper's eq. (93) next to the paper's Table 2.  Writes PNG plots of F(t)
-and of its histogram next to RUN.mcap (checked for writability first).  A recording with
-missing steps is reported (one warning line per topic; the statistics then cover the
-recorded samples only).  Exit code 2 on a bad file.
+time with F >= 0 of the recorded contact force, on the recorded grid and on the continuous
+record (the run's own steps if dt <= 2 ms, else a re-simulation of the recorded u at 2 ms);
+with a baseline (the uncontrolled run) also the changes of the paper's eq. (93) next to the
+paper's Table 2.  Writes PNG plots of F(t) and of its histogram next to RUN.mcap (checked for
+writability first).  A recording with missing steps is reported (one warning line per topic;
+the statistics then cover the recorded samples only).  Exit code 2 on a bad file.
 """
 
 from __future__ import annotations
@@ -33,7 +34,7 @@ def _label(run_file, default):
 
 
 def _load(path, label):
-    """(contact force series, plot label, warning lines) of one recording."""
+    """(run file, contact force series, plot label, warning lines) of one recording."""
     from panto_sim.recording.integrity import gap_report
     from panto_sim.recording.reader import open_run
 
@@ -42,33 +43,37 @@ def _load(path, label):
     warnings = [f'warning: {line}' for line in gap_report(run_file)]
     if warnings:
         warnings.append(f'warning: the statistics of {path} cover the recorded samples only')
-    return force, _label(run_file, label), warnings
+    return run_file, force, _label(run_file, label), warnings
 
 
 def run(args):
     from panto_sim.cli.common import check_writable
     from panto_sim.recording.reader import RunFileError
-    from panto_sim.report.stats import (force_stats, format_comparison, format_stats, plot_stem,
-                                        write_plots)
+    from panto_sim.report.continuous import run_figures
+    from panto_sim.report.stats import format_comparison, format_stats, plot_stem, write_plots
 
     stem = plot_stem(args.run, args.baseline)
     if not args.no_plots:
         check_writable(f'{stem}_force.png', 'plot')
     try:
-        force, label, warnings = _load(args.run, 'run')
+        main_run, force, label, warnings = _load(args.run, 'run')
+        stats, cont = run_figures(main_run, force)          # recorded grid, continuous
         if args.baseline:
-            base_force, base_label, base_warnings = _load(args.baseline, 'baseline')
+            baseline, base_force, base_label, base_warnings = _load(args.baseline, 'baseline')
             warnings = base_warnings + warnings
+            base_stats, base_cont = run_figures(baseline, base_force)
     except RunFileError as exc:
         raise CliError(str(exc)) from None
-    stats = force_stats(force['force'])
     lines = format_stats(f'{args.run}', stats)
+    lines += format_stats(f'{args.run}', cont) if cont else []
     runs = [(label, force['t'], force['force'])]
     if args.baseline:
-        base_stats = force_stats(base_force['force'])
-        lines = format_stats(f'{args.baseline} (baseline)', base_stats) + lines
+        lines = format_stats(f'{args.baseline} (baseline)', base_stats) + (
+            format_stats(f'{args.baseline} (baseline)', base_cont) if base_cont else []) + lines
         lines += ['', 'eq. (93) against the baseline, next to the paper\'s Table 2:']
         lines += format_comparison(base_stats, stats)
+        if cont and base_cont:
+            lines += format_comparison(base_cont, cont)
         runs.insert(0, (base_label, base_force['t'], base_force['force']))
     print('\n'.join(warnings + lines))
     if not args.no_plots:

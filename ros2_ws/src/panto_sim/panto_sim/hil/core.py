@@ -1,7 +1,7 @@
 """ROS-free logic of the hardware-in-the-loop simulator: input buffers keyed by step, the
 command gate (validation and saturation), timeout policies and run statistics.
 
-The simulator node (:mod:`panto_sim.simulator_node`) is thin glue around these classes.
+The plant loop (:mod:`panto_sim.hil.plant`) uses them; the simulator node is its glue.
 
 Step matching
 -------------
@@ -69,7 +69,8 @@ class StepBuffer:
     """Values keyed by integration step, bounded to ``capacity`` entries.
 
     ``put`` ignores (and counts) values for steps already consumed ("stale"), and replaces a
-    duplicate for a pending step (the newest wins, counted as ``duplicates``).
+    duplicate for a pending step (the newest wins; the plant loop treats two different
+    values for one step as cross-talk).
     """
 
     def __init__(self, capacity: int = 100_000):
@@ -78,20 +79,15 @@ class StepBuffer:
         self.consumed_upto = -1       # steps <= this were used or given up
         self.received = 0
         self.stale = 0
-        self.duplicates = 0
         self.latest_step = -1         # largest step received
-        self.latest_value = None
 
     def put(self, step: int, value) -> bool:
         self.received += 1
         if step <= self.consumed_upto:
             self.stale += 1
             return False
-        if step in self.items:
-            self.duplicates += 1
         self.items[step] = value
-        if step >= self.latest_step:
-            self.latest_step, self.latest_value = step, value
+        self.latest_step = max(self.latest_step, step)
         if len(self.items) > self.capacity:
             del self.items[min(self.items)]
         return True
@@ -120,6 +116,13 @@ class StepBuffer:
         return best, value
 
 
+def saturate(u, u_max: float):
+    """The saturation rule of every path (node, simulate, resimulate): u clipped to +-u_max."""
+    import numpy as np
+
+    return np.clip(u, -u_max, u_max)
+
+
 @dataclass
 class CommandGate:
     """Validates actuator commands before they can reach the integrator.
@@ -144,15 +147,19 @@ class CommandGate:
                 self.rejected_limit += 1
                 return None, f'command {value:g} N beyond u_max = {self.u_max:g} N rejected'
             self.saturated += 1
-            return math.copysign(self.u_max, value), ''
+            return float(saturate(value, self.u_max)), ''
         return value, ''
 
 
 @dataclass
 class RunStats:
-    """Counters and timing of a run, summarized for /diagnostics."""
+    """Counters and timing of a run, summarized for /diagnostics.
+
+    ``steps`` >= 0 keeps the lateness of every step (realtime runs) for its percentiles.
+    """
 
     dt: float
+    steps: int = -1
     steps_done: int = 0
     deadline_misses: int = 0
     max_lateness: float = 0.0
@@ -173,7 +180,26 @@ class RunStats:
         self.max_constraint_pos = max(self.max_constraint_pos, constraint_pos)
         self.max_constraint_vel = max(self.max_constraint_vel, constraint_vel)
 
+    def __post_init__(self):
+        import numpy as np
+
+        self.lateness = np.zeros(self.steps + 1) if self.steps >= 0 else None
+        self._late_count = 0
+
+    def lateness_percentiles(self) -> str:
+        """'lateness p50 a p99 b p99.9 c ms' over the recorded steps."""
+        import numpy as np
+
+        late = self.lateness[:self._late_count] * 1e3
+        if late.size == 0:
+            return 'no lateness recorded'
+        p50, p99, p999 = np.percentile(late, [50, 99, 99.9])
+        return f'lateness p50 {p50:.3f} p99 {p99:.3f} p99.9 {p999:.3f} ms'
+
     def record_lateness(self, lateness: float, tolerance: float) -> None:
+        if self.lateness is not None and self._late_count < self.lateness.size:
+            self.lateness[self._late_count] = lateness
+            self._late_count += 1
         self.max_lateness = max(self.max_lateness, lateness)
         self.last_lateness = lateness
         if lateness > tolerance:

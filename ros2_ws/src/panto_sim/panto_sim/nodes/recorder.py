@@ -102,6 +102,11 @@ def default_output_path(output: str) -> str:
     return output
 
 
+#: The recorder's parameters (names; their descriptors are declared in RecorderNode).
+SETTING_NAMES = ('output', 'topics', 'controller', 'feedforward_file', 'queue_depth',
+                 'flush_period', 'chunk_size', 'attachment_limit', 'pace_plant')
+
+
 def _parameter(node, name, default, description, **kwargs):
     return node.declare_parameter(name, default, ParameterDescriptor(
         description=description, read_only=True, **kwargs)).value
