@@ -90,7 +90,8 @@ def test_stalled_recorder_holds_the_lockstep_plant_and_loses_nothing(spawn, tmp_
     rec, log = recorder(spawn, tmp_path, output)
     simulator, _, logs = start_run(spawn, tmp_path, 0.001, 8.0)
     stall(rec, tmp_path / 'simulator.log', 4.0)
-    finish(simulator, logs, timeout=180)
+    simulator_log = finish(simulator, logs, timeout=180)
+    assert 'acknowledged' not in simulator_log, simulator_log    # nothing lost: no warning
     text = stop_recorder(rec, log)
     assert 'every step recorded' in text, text
     assert_every_step(output, 8000)
@@ -146,7 +147,8 @@ def test_resimulate_uses_the_applied_command(spawn, tmp_path):
     try:
         simulator, _, logs = start_run(spawn, tmp_path, 0.02, 1.0, controller='external',
                                        command_timeout=0.2, u_max=500.0)
-        finish(simulator, logs)
+        simulator_log = finish(simulator, logs)
+        assert 'acknowledged' not in simulator_log, simulator_log  # external peer: no noise
     finally:
         listener.close()
     stop_recorder(rec, log)
