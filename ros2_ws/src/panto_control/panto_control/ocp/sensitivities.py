@@ -147,7 +147,7 @@ def rk4_tangents(P, Y, u, s3, sd3, dt, Yz, Yu, Phi_z, Phi_u):
     With K_i = dk_i/dz = A_c(y_i) Yz[i] and Ku_i = A_c(y_i) Yu[i] + B_c(y_i) (eq. 78)::
 
         Yz[i] = I + c_i dt K_{i-1},   Yu[i] = c_i dt Ku_{i-1}
-        Phi_z = I + dt/6 (K_0 + 2 K_1 + 2 K_2 + K_3),   Phi_u = dt/6 (Ku_0 + 2 Ku_1 + ...)
+        Phi_z = I + dt/6 sum_i w_i K_i,   Phi_u = dt/6 sum_i w_i Ku_i   (w = RK4_WEIGHTS)
     """
     eye = np.eye(8)
     Nz = np.empty((8, 8))
@@ -168,8 +168,14 @@ def rk4_tangents(P, Y, u, s3, sd3, dt, Yz, Yu, Phi_z, Phi_u):
             Yu[stage] = c * Ku[stage - 1]
             Kz[stage] = Nz @ Yz[stage]
             Ku[stage] = Nz @ Yu[stage] + Nu
-    Phi_z[:, :] = eye + dt / 6.0 * (Kz[0] + 2.0 * Kz[1] + 2.0 * Kz[2] + Kz[3])
-    Phi_u[:] = dt / 6.0 * (Ku[0] + 2.0 * Ku[1] + 2.0 * Ku[2] + Ku[3])
+    sum_z = np.zeros((8, 8))
+    sum_u = np.zeros(8)
+    for stage in range(4):
+        w = kernels.RK4_WEIGHTS[stage]
+        sum_z += w * Kz[stage]
+        sum_u += w * Ku[stage]
+    Phi_z[:, :] = eye + dt / 6.0 * sum_z
+    Phi_u[:] = dt / 6.0 * sum_u
 
 
 @_jit

@@ -126,7 +126,10 @@ def stage_sweep(P, z0, u, s_stage, sd_stage, dt, dep, ind, projection, Qz, zr, Q
                     gz += w * (Yz[stage].T @ dg)
                     gu += w * (Yu[stage] @ dg)
         du = uk - ur
-        running += dt / 6.0 * (g[0] + 2.0 * g[1] + 2.0 * g[2] + g[3]) + 0.5 * dt * Qu * du * du
+        stage_sum = 0.0
+        for stage in range(4):
+            stage_sum += kernels.RK4_WEIGHTS[stage] * g[stage]
+        running += dt / 6.0 * stage_sum + 0.5 * dt * Qu * du * du
         if with_jac:
             for i in range(8):
                 phi[k, i] = dt / 6.0 * gz[i]

@@ -234,8 +234,7 @@ def reference_simulate(params: PantographParameters, u=None, dt=None, duration=N
         for c, j in zip(kernels.RK4_C, kernels.RK4_SAMPLE):     # the step's RK4 tableau
             y = z + c * dt * slopes[-1] if slopes else z
             slopes.append(model.state_derivative(y, u[k], s3[j], v3[j]))
-        k1, k2, k3, k4 = slopes
-        z = z + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        z = z + dt / 6 * sum(w * k for w, k in zip(kernels.RK4_WEIGHTS, slopes))
         if projection:
             z = reference_project(model, z, dep, ind)
         Z.append(z)

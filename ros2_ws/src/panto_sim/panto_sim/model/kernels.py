@@ -262,9 +262,12 @@ def rk4_stages(P, z, u, s3, sd3, dt, Y, K):
 
 @_jit
 def rk4_combine(z, K, dt, out):
-    """out = z + dt/6 (k_0 + 2 k_1 + 2 k_2 + k_3), the RK4 update from the slopes K (4, 8)."""
+    """out = z + dt/6 sum_i RK4_WEIGHTS[i] k_i, the RK4 update from the slopes K (4, 8)."""
     for i in range(8):
-        out[i] = z[i] + dt / 6.0 * (K[0, i] + 2.0 * K[1, i] + 2.0 * K[2, i] + K[3, i])
+        acc = 0.0
+        for stage in range(4):
+            acc += RK4_WEIGHTS[stage] * K[stage, i]
+        out[i] = z[i] + dt / 6.0 * acc
 
 
 @_jit
@@ -319,7 +322,3 @@ def simulate_loop(P, z0, u, s_stage, sd_stage, dt, dep, ind, projection, Z, F, v
 def contact_force(P, z, s, sd):
     """F of eq. (88) [N] for state z (8,)."""
     return _contact_force(P, z, s, sd)
-
-
-#: Public name of the finiteness check used after every step.
-finite = _finite
