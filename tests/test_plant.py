@@ -124,6 +124,9 @@ class FakeIO:
     def state_subscribers(self):
         return 1
 
+    def hold(self, k):
+        self.held = k
+
     def log(self, level, text):
         self.logs.append((level, text))
 
