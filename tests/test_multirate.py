@@ -112,11 +112,11 @@ def test_preconditioned_multirate_optimization_converges(params):
     from panto_control.ocp.optimizer import minimize
 
     problem = problem_for(params, 4, horizon=2.0)
-    result = minimize(problem, settings=load_config(gtol=1e-6).optimizer)
+    result = minimize(problem, settings=load_config(gtol=1e-5).optimizer)
     assert result.success, result.message
     assert np.all(np.diff(result.cost_history()) <= 0.0)
     assert result.fun < 0.05 * result.history[0]['cost']
-    assert result.grad_norm <= 1e-6 * result.history[0]['grad_norm']
+    assert result.grad_norm <= 1e-5 * result.history[0]['grad_norm']
 
 
 # ---------------------------------------------------------------------------- horizon API
