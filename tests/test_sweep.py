@@ -23,7 +23,8 @@ import numpy as np
 import pytest
 
 from panto_sim.cli.main import main as panto
-from panto_sim.formats.feedforward import read_feedforward, reference_feedforward_file
+from panto_control.controllers.registry import reference_feedforward_file
+from panto_sim.formats.feedforward import read_feedforward
 from panto_sim.model.integrator import Integrator, simulate, support_stages
 from panto_sim.model.params import load_parameters
 

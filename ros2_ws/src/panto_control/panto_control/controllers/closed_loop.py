@@ -180,7 +180,8 @@ class PidController:
 
 
 def _build_feedforward(context, settings):
-    from panto_sim.formats.feedforward import read_feedforward, reference_feedforward_file
+    from panto_control.controllers.registry import reference_feedforward_file
+    from panto_sim.formats.feedforward import read_feedforward
 
     return FeedforwardPlayer(read_feedforward(settings['file'] or
                                               reference_feedforward_file()), context.duration)
@@ -195,13 +196,13 @@ def _build_optimal_feedforward(context, settings):
     from panto_sim.formats.feedforward import Feedforward
 
     from panto_control.ocp.design import optimize_feedforward
-    from panto_control.ocp.problem import load_config
+    from panto_control.ocp.config import load_config
 
     params = context.plant if settings['knowledge'] == 'plant' else context.model
     config = load_config(settings['config'] or None, horizon=context.duration,
                          max_iter=settings['max_iter'] or None)
     design = optimize_feedforward(params, config)
-    player = Feedforward(dt=config.dt, u=np.asarray(design.result.u, dtype=float))
+    player = Feedforward(dt=config.control_dt, u=np.asarray(design.result.u, dtype=float))
     return FeedforwardPlayer(player, context.duration)
 
 
