@@ -112,7 +112,7 @@ def test_preconditioned_multirate_optimization_converges(params):
     from panto_control.ocp.optimizer import minimize
 
     problem = problem_for(params, 4, horizon=2.0)
-    result = minimize(problem, settings=load_config().optimizer)
+    result = minimize(problem, settings=load_config(gtol=1e-5).optimizer)
     assert result.success, result.message
     assert np.all(np.diff(result.cost_history()) <= 0.0)
     assert result.fun < 0.05 * result.history[0]['cost']
