@@ -5,16 +5,14 @@ import threading
 import time
 
 import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.context import Context
 from rclpy.experimental import EventsExecutor
 
-from diagnostic_msgs.msg import DiagnosticArray
 from panto_msgs.msg import ContactForce, PantographState
-
 from panto_sim.hil.orchestrate import executable, ros_float
 from panto_sim.model.params import default_parameter_file
 from panto_sim.ros.qos import STREAM_QOS
-
 
 TOPICS = {'/contact_force': ContactForce, '/pantograph/state': PantographState,
           '/diagnostics': DiagnosticArray}

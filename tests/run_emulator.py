@@ -50,13 +50,13 @@ def main(argv=None):
     use_fast_heartbeat()            # as the node set's publishers (before rclpy.init)
     import rclpy
     from builtin_interfaces.msg import Time
-    from rclpy.duration import Duration
     from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-    from panto_msgs.msg import ActuatorCommand, CatenaryState, ContactForce, PantographState
+    from rclpy.duration import Duration
     from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
     from rosgraph_msgs.msg import Clock
     from std_msgs.msg import String
 
+    from panto_msgs.msg import ActuatorCommand, CatenaryState, ContactForce, PantographState
     from panto_sim.model.integrator import Integrator, support_stages
     from panto_sim.model.params import load_parameters
 

@@ -7,9 +7,9 @@ import os
 
 import numpy as np
 import pytest
-from panto_msgs.msg import ActuatorCommand
-
 from hil_helpers import TOPICS, Listener, finish, forces_by_step, node_cmd, start_run
+
+from panto_msgs.msg import ActuatorCommand
 from panto_sim.formats.feedforward import Feedforward
 from panto_sim.model.integrator import Integrator, simulate, support_stages
 from panto_sim.model.params import default_parameter_file, load_parameters
@@ -57,7 +57,8 @@ def test_lockstep_runs_are_bit_identical_run_after_run(spawn, tmp_path):
                                            controller='feedforward', feedforward=path)
             finish(simulator, logs)
             assert listener.wait_for(
-                lambda: len(listener.messages['/pantograph/state']) >= params.steps + 1, 10)
+                lambda listener=listener: len(listener.messages['/pantograph/state'])
+                >= params.steps + 1, 10)
         finally:
             listener.close()
         states = sorted(listener.messages['/pantograph/state'], key=lambda m: m.step)

@@ -9,10 +9,9 @@ import pytest
 from scipy.optimize import minimize
 
 from panto_sim.model import kernels
-from panto_sim.model.integrator import (Integrator, reference_project, reference_simulate,
-                                  simulate)
-from panto_sim.model.reference import PantographModel
+from panto_sim.model.integrator import Integrator, reference_project, reference_simulate, simulate
 from panto_sim.model.params import load_parameters
+from panto_sim.model.reference import PantographModel
 
 
 @pytest.fixture(scope='module')

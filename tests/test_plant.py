@@ -10,8 +10,14 @@ import math
 import numpy as np
 import pytest
 
-from panto_sim.hil.core import (LIMIT_REJECT, CommandGate, StepBuffer, TickFollower,
-                                stamp_of_step, step_of_stamp)
+from panto_sim.hil.core import (
+    LIMIT_REJECT,
+    CommandGate,
+    StepBuffer,
+    TickFollower,
+    stamp_of_step,
+    step_of_stamp,
+)
 from panto_sim.hil.plant import ERROR, OK, WARN, Plant, RunStopped
 from panto_sim.hil.settings import PLANT_SETTINGS, PlantSettings
 from panto_sim.model.integrator import simulate
@@ -62,7 +68,8 @@ def test_command_gate_saturates_or_rejects():
 def test_tick_follower_publishes_each_step_once_and_follows_a_restart():
     dt = 0.01
     follower = TickFollower(dt, steps=20, lookahead=3)
-    ns = lambda k: sum(x * y for x, y in zip(stamp_of_step(k, dt), (1_000_000_000, 1)))
+    def ns(k):
+        return sum(x * y for x, y in zip(stamp_of_step(k, dt), (1_000_000_000, 1)))
     assert list(follower.steps_for_tick(ns(0))) == [0, 1, 2, 3]
     assert list(follower.steps_for_tick(ns(0))) == []            # a repeated tick
     assert list(follower.steps_for_tick(ns(2))) == [4, 5]
@@ -187,7 +194,8 @@ def test_a_silent_controller_costs_one_timeout_then_the_policy_applies_at_once(p
                                                                              policy):
     """After the controller stops answering at step 20, u_k is held (or zero) and only the
     first missing step waits its timeout: the rest apply the policy without waiting."""
-    law = lambda k, force: 10.0 + k if k < 20 else None
+    def law(k, force):
+        return 10.0 + k if k < 20 else None
 
     plant, io = make_plant(params, expect_command=True, command_timeout=0.2,
                            timeout_policy=policy)

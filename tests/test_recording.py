@@ -171,10 +171,10 @@ def test_message_definition_is_rosbag2_concatenation():
 
 def test_stamp_read_from_cdr_bytes_and_qos_yaml():
     from builtin_interfaces.msg import Time
-    from panto_msgs.msg import PantographState
     from rclpy.serialization import serialize_message
     from rosgraph_msgs.msg import Clock
 
+    from panto_msgs.msg import PantographState
     from panto_sim.recording.definitions import cdr_stamp_ns, type_hash
     from panto_sim.recording.qos import parse_qos_profiles, qos_dict, qos_profiles_yaml
 
@@ -270,9 +270,9 @@ def test_rerun_mcap_check_passes(recorded):
 
 
 def test_embedded_parameters_and_feedforward(recorded):
+    from panto_sim.model.params import load_parameters
     from panto_sim.recording.reader import open_run
     from panto_sim.recording.writer import sha256_file
-    from panto_sim.model.params import load_parameters
 
     run = open_run(recorded['path'])
     assert run.parameters() == load_parameters(None, dt=DT, duration=STEPS * DT)

@@ -214,9 +214,9 @@ rclpy.spin(node)
 @pytest.mark.ros
 def test_exit_flush_waits_for_live_subscribers_and_names_a_silent_one(python_child):
     import rclpy
-    from panto_msgs.msg import ContactForce
     from rclpy.context import Context
 
+    from panto_msgs.msg import ContactForce
     from panto_sim.ros.node_main import _subscribers, flush_publishers
     from panto_sim.ros.qos import STREAM_QOS
 

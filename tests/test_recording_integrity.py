@@ -13,8 +13,7 @@ import numpy as np
 import pytest
 
 from panto_sim.recording.backpressure import DONE_SEC, RESUME, WINDOW, RecorderGate
-from panto_sim.recording.integrity import StepSequence, check_run, describe, gap_report, \
-    summarize
+from panto_sim.recording.integrity import StepSequence, check_run, describe, gap_report, summarize
 
 pytestmark = pytest.mark.unit
 DT = 0.001
@@ -70,8 +69,9 @@ def test_summary_ends_and_command_rule():
 def _messages(steps, dt=DT):
     """CDR bytes of state, force and support messages of the given steps."""
     from builtin_interfaces.msg import Time
-    from panto_msgs.msg import CatenaryState, ContactForce, PantographState
     from rclpy.serialization import serialize_message
+
+    from panto_msgs.msg import CatenaryState, ContactForce, PantographState
 
     def stamp(k):
         ns = int(round(k * dt * 1e9))
@@ -116,7 +116,7 @@ def test_session_reports_lost_steps_in_file_and_log(tmp_path):
     session = _session(tmp_path / 'run.mcap')
     lost = set(range(200, 210))
     messages = _messages(range(501))
-    for i, (topic, data, k) in enumerate(messages[:30]):      # before run_info: pending
+    for _i, (topic, data, k) in enumerate(messages[:30]):      # before run_info: pending
         session.record(topic, data, number=k + 1)
     session.on_run_info(_run_info(500))
     for topic, data, k in messages[30:]:

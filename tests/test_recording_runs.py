@@ -16,9 +16,9 @@ import time
 from pathlib import Path
 
 import pytest
-from panto_msgs.msg import ActuatorCommand, ContactForce
-
 from hil_helpers import Listener, finish, start_run
+
+from panto_msgs.msg import ActuatorCommand, ContactForce
 from panto_sim.hil.orchestrate import executable
 from panto_sim.recording.integrity import check_run, gap_report, recorded_summary
 from panto_sim.recording.reader import open_run

@@ -398,7 +398,7 @@ def test_two_runs_on_different_domains_do_not_interfere(tmp_path):
             [sys.executable, '-m', 'panto_sim.cli.main', 'run', '--controller', controller,
              '--domain-id', str(domain), '--record', str(tmp_path / name), '--name', 'run'],
             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-    for name, proc in runs.items():
+    for proc in runs.values():
         out, _ = proc.communicate(timeout=300)
         assert proc.returncode == 0, out
     params = load_parameters()

@@ -18,8 +18,8 @@ from panto_sim.recording.reader import open_run
 @pytest.mark.slow
 def test_study_runs_the_paper_study_end_to_end(tmp_path):
     out = tmp_path / 'study'
-    result = subprocess.run([sys.executable, '-m', 'panto_sim.cli.main', 'study', '--out', str(out)],
-                            capture_output=True, text=True, timeout=600)
+    result = subprocess.run([sys.executable, '-m', 'panto_sim.cli.main', 'study', '--out',
+                             str(out)], capture_output=True, text=True, timeout=600)
     assert result.returncode == 0, result.stdout + result.stderr
     assert f'output folder: {out}' in result.stdout
     for name in ('uncontrolled.mcap', 'controlled.mcap', 'uncontrolled.rrd', 'controlled.rrd',

@@ -22,20 +22,24 @@ import time
 import numpy as np
 import pytest
 
-from panto_sim.cli.main import main as panto
-from panto_sim.formats.feedforward import FeedforwardFileError, read_feedforward
-from panto_sim.model.integrator import Integrator, simulate, support_stages
-from panto_sim.model.params import load_parameters
-
-from panto_control.controllers.closed_loop import (ControllerContext, FeedforwardPlayer,
-                                                   build_controller, force_statistics,
-                                                   run_closed_loop, uncontrolled_force)
+from panto_control.controllers.closed_loop import (
+    ControllerContext,
+    FeedforwardPlayer,
+    build_controller,
+    force_statistics,
+    run_closed_loop,
+    uncontrolled_force,
+)
 from panto_control.controllers.pid import ContactForcePid
 from panto_control.controllers.registry import reference_feedforward_file
 from panto_control.sweep import isolation
 from panto_control.sweep.cases import expand
 from panto_control.sweep.results import JOURNAL, Journal, read_table
 from panto_control.sweep.spec import SpecError, load_spec, parse_spec
+from panto_sim.cli.main import main as panto
+from panto_sim.formats.feedforward import FeedforwardFileError, read_feedforward
+from panto_sim.model.integrator import Integrator, simulate, support_stages
+from panto_sim.model.params import load_parameters
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 PANTO = [sys.executable, '-m', 'panto_sim.cli.main', 'sweep']

@@ -1,7 +1,7 @@
 """ament_python package panto_sim (built by colcon; see the repository README)."""
 
-from glob import glob
 import os
+from glob import glob
 
 from setuptools import find_packages, setup
 

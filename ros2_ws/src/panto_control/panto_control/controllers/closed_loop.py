@@ -33,12 +33,11 @@ from typing import Callable
 
 import numpy as np
 
+from panto_control.controllers.pid import ContactForcePid
 from panto_sim.hil.core import CommandGate
 from panto_sim.model.integrator import Integrator, support_stages
 from panto_sim.model.params import PantographParameters
 from panto_sim.report.stats import compare, force_stats
-
-from panto_control.controllers.pid import ContactForcePid
 
 #: Relative tolerance for control_dt being a whole multiple of dt.
 GRID_RTOL = 1e-9
@@ -185,9 +184,8 @@ class PidController:
 
 
 def _build_feedforward(context, settings):
-    from panto_sim.formats.feedforward import read_feedforward
-
     from panto_control.controllers.registry import reference_feedforward_file
+    from panto_sim.formats.feedforward import read_feedforward
 
     return FeedforwardPlayer(read_feedforward(settings['file'] or reference_feedforward_file()),
                              context.dt, context.steps)
@@ -199,10 +197,9 @@ def _build_pid(context, settings):
 
 def _build_optimal_feedforward(context, settings):
     """Optimize the feedforward (adjoint CG, paper Sect. 6.4) for a model, then play it."""
-    from panto_sim.formats.feedforward import Feedforward
-
     from panto_control.ocp.config import load_config
     from panto_control.ocp.design import optimize_feedforward
+    from panto_sim.formats.feedforward import Feedforward
 
     params = context.plant if settings['knowledge'] == 'plant' else context.model
     config = load_config(settings['config'] or None, horizon=context.duration,

@@ -15,7 +15,6 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-
 #: Largest step [s] for which the default gains were checked to be stable.
 MAX_STABLE_DT = 0.002
 

@@ -14,15 +14,15 @@ starts at the stamp, i.e. the command computed from F(t_k) acts on [t_k, t_k + d
 from __future__ import annotations
 
 import sys
-from panto_msgs.msg import ActuatorCommand, ContactForce
+
 from rclpy.node import Node
 
-from panto_sim.ros.node_main import run_node
-from panto_sim.model.params import PantographParameters
-from panto_sim.ros.qos import COMMAND_TOPIC, CONTACT_FORCE_TOPIC, STREAM_QOS
-from panto_sim.ros.parameters import check_unknown, declare, declare_model_parameters
-
 from panto_control.controllers.pid import MAX_STABLE_DT, ContactForcePid
+from panto_msgs.msg import ActuatorCommand, ContactForce
+from panto_sim.model.params import PantographParameters
+from panto_sim.ros.node_main import run_node
+from panto_sim.ros.parameters import check_unknown, declare, declare_model_parameters
+from panto_sim.ros.qos import COMMAND_TOPIC, CONTACT_FORCE_TOPIC, STREAM_QOS
 
 PID_PARAMETERS = ('kp', 'ki', 'kd', 'setpoint', 'u_max')
 

@@ -33,11 +33,18 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from panto_sim.model.params import (ParameterError, PantographParameters,
-                                    default_parameter_file, load_parameters)
-
-from panto_control.controllers.closed_loop import (DEFAULT_U_MAX, check_settings,
-                                                   control_every, controller_type)
+from panto_control.controllers.closed_loop import (
+    DEFAULT_U_MAX,
+    check_settings,
+    control_every,
+    controller_type,
+)
+from panto_sim.model.params import (
+    PantographParameters,
+    ParameterError,
+    default_parameter_file,
+    load_parameters,
+)
 
 TOP_KEYS = ('name', 'description', 'base', 'model', 'run', 'controllers', 'grid',
             'monte_carlo')

@@ -73,6 +73,7 @@ def _qos():
 def listen(topic, timeout):
     """Child side: print the first PantographState received on ``topic`` as JSON."""
     import rclpy
+
     from panto_msgs.msg import PantographState
 
     rclpy.init()
@@ -95,6 +96,7 @@ def listen(topic, timeout):
 def run(args):
     """Parent side: publish until the child has received the message, then compare."""
     import rclpy
+
     from panto_msgs.msg import PantographState
 
     t0 = time.monotonic()

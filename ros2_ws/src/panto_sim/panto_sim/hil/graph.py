@@ -5,8 +5,8 @@ One description used by ``panto run`` (:mod:`panto_sim.hil.orchestrate`, process
 
 Controllers come from the entry-point group :data:`CONTROLLER_GROUP`: a package registers a
 :class:`ControllerSpec` per controller (the control package registers ``feedforward``,
-``pid``, ...), so this package names none of them.  Built in: ``none`` (no controller) and ``external`` (the
-user's controller, started by the user).
+``pid``, ...), so this package names none of them.  Built in: ``none`` (no controller) and
+``external`` (the user's controller, started by the user).
 """
 
 from __future__ import annotations

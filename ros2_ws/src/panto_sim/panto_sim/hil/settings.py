@@ -9,8 +9,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field, make_dataclass
 
-from panto_sim.hil.core import LIMIT_POLICIES, LIMIT_SATURATE, MODES, POLICY_HOLD, \
-    TIMEOUT_POLICIES
+from panto_sim.hil.core import LIMIT_POLICIES, LIMIT_SATURATE, MODES, POLICY_HOLD, TIMEOUT_POLICIES
 
 
 @dataclass(frozen=True)

@@ -274,7 +274,7 @@ def read_ros_parameter_file(path: str) -> dict:
                              f'{str(problem)[:4 * QUOTE]}') from None
     if not isinstance(document, dict) or not document:
         raise ParameterError(f'parameter file {path!r}: expected "<node>: ros__parameters:"')
-    for node_name, entry in document.items():
+    for _node_name, entry in document.items():
         if isinstance(entry, dict) and isinstance(entry.get('ros__parameters'), dict):
             return dict(entry['ros__parameters'])
     raise ParameterError(f'parameter file {path!r}: no "ros__parameters" mapping under '

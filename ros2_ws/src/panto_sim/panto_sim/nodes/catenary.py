@@ -24,8 +24,14 @@ from panto_sim.model.params import PantographParameters
 from panto_sim.model.reference import support_motion
 from panto_sim.ros.node_main import run_node
 from panto_sim.ros.parameters import check_unknown, declare_model_parameters, declare_setting
-from panto_sim.ros.qos import (CLOCK_TICK_QOS, CLOCK_TOPIC, LATCHED_QOS, RUN_INFO_TOPIC,
-                               STREAM_QOS, SUPPORT_TOPIC)
+from panto_sim.ros.qos import (
+    CLOCK_TICK_QOS,
+    CLOCK_TOPIC,
+    LATCHED_QOS,
+    RUN_INFO_TOPIC,
+    STREAM_QOS,
+    SUPPORT_TOPIC,
+)
 
 SUPPORT_PARAMETERS = ('S1', 'S2', 'f1', 'f2', 'dt', 'duration')
 SETTINGS = (Setting('lookahead', 10, 'steps published ahead of the simulation clock [-]',

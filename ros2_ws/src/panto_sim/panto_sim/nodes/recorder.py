@@ -36,8 +36,12 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 
 from panto_sim import topics as panto_topics
-from panto_sim.recording.definitions import (ATTACHMENT_LIMIT, RecordingError,
-                                             message_definition, split_type_name)
+from panto_sim.recording.definitions import (
+    ATTACHMENT_LIMIT,
+    RecordingError,
+    message_definition,
+    split_type_name,
+)
 from panto_sim.recording.integrity import describe
 from panto_sim.recording.qos import offered_profile, qos_dict
 from panto_sim.recording.session import RecordingSession

@@ -21,14 +21,28 @@ from std_msgs.msg import String
 from panto_msgs.msg import ActuatorCommand, CatenaryState, ContactForce, PantographState
 from panto_sim.hil.core import stamp_of_step, step_of_stamp
 from panto_sim.hil.plant import Plant, RunStopped
-from panto_sim.hil.settings import PLANT_SETTINGS, RUNTIME_SETTINGS, SETTINGS_BY_NAME, \
-    PlantSettings
+from panto_sim.hil.settings import (
+    PLANT_SETTINGS,
+    RUNTIME_SETTINGS,
+    SETTINGS_BY_NAME,
+    PlantSettings,
+)
 from panto_sim.ros.node_main import flush_publishers, run_node
 from panto_sim.ros.parameters import check_unknown, declare_setting, model_parameters
+from panto_sim.ros.qos import (
+    CLOCK_QOS,
+    CLOCK_TOPIC,
+    COMMAND_TOPIC,
+    CONTACT_FORCE_TOPIC,
+    DIAGNOSTICS_QOS,
+    DIAGNOSTICS_TOPIC,
+    LATCHED_QOS,
+    RUN_INFO_TOPIC,
+    STATE_TOPIC,
+    STREAM_QOS,
+    SUPPORT_TOPIC,
+)
 from panto_sim.ros.recorder_gate import RecorderBackpressure
-from panto_sim.ros.qos import (CLOCK_QOS, CLOCK_TOPIC, COMMAND_TOPIC, CONTACT_FORCE_TOPIC,
-                               DIAGNOSTICS_QOS, DIAGNOSTICS_TOPIC, LATCHED_QOS, RUN_INFO_TOPIC,
-                               STATE_TOPIC, STREAM_QOS, SUPPORT_TOPIC)
 
 INPUT_TOPICS = {'support': SUPPORT_TOPIC, 'command': COMMAND_TOPIC}
 

@@ -19,8 +19,13 @@ import bisect
 import json
 
 from panto_sim.hil.core import step_of_stamp
-from panto_sim.topics import (COMMAND_TOPIC, CONTACT_FORCE_TOPIC, PLANT_TOPICS, STATE_TOPIC,
-                              STREAM_TOPICS)
+from panto_sim.topics import (
+    COMMAND_TOPIC,
+    CONTACT_FORCE_TOPIC,
+    PLANT_TOPICS,
+    STATE_TOPIC,
+    STREAM_TOPICS,
+)
 
 #: Topics holding the plant's own steps 0..K (K = last step published).
 _THROUGH_END = (STATE_TOPIC, CONTACT_FORCE_TOPIC)

@@ -15,10 +15,16 @@ import json
 import os
 
 from panto_sim.hil.core import step_of_stamp
-from panto_sim.recording.definitions import (ATTACHMENT_LIMIT, DEFAULT_CHUNK_SIZE,
-                                             INTEGRITY_METADATA, RUN_METADATA,
-                                             WALL_CLOCK_STAMP_NS, RecordingError,
-                                             cdr_stamp_ns, leading_stamp)
+from panto_sim.recording.definitions import (
+    ATTACHMENT_LIMIT,
+    DEFAULT_CHUNK_SIZE,
+    INTEGRITY_METADATA,
+    RUN_METADATA,
+    WALL_CLOCK_STAMP_NS,
+    RecordingError,
+    cdr_stamp_ns,
+    leading_stamp,
+)
 from panto_sim.recording.integrity import StepSequence, summarize
 from panto_sim.recording.writer import Rosbag2McapWriter, sha256_file
 from panto_sim.topics import PLANT_TOPICS, RUN_INFO_TOPIC, STREAM_TOPICS

@@ -16,11 +16,19 @@ from dataclasses import dataclass
 
 import yaml
 
-from panto_sim.recording.definitions import (BAG_METADATA_VERSION, DEFAULT_CHUNK_SIZE,
-                                             MESSAGE_ENCODING, PROFILE, ROSBAG2_METADATA,
-                                             RUN_METADATA, SCHEMA_ENCODING, RecordingError,
-                                             message_definition, normalize_type_name,
-                                             type_hash)
+from panto_sim.recording.definitions import (
+    BAG_METADATA_VERSION,
+    DEFAULT_CHUNK_SIZE,
+    MESSAGE_ENCODING,
+    PROFILE,
+    ROSBAG2_METADATA,
+    RUN_METADATA,
+    SCHEMA_ENCODING,
+    RecordingError,
+    message_definition,
+    normalize_type_name,
+    type_hash,
+)
 from panto_sim.recording.qos import qos_profiles_yaml
 
 

@@ -11,8 +11,11 @@ from __future__ import annotations
 import sys
 
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
-from rclpy.exceptions import (InvalidParameterTypeException, InvalidParameterValueException,
-                              ParameterException)
+from rclpy.exceptions import (
+    InvalidParameterTypeException,
+    InvalidParameterValueException,
+    ParameterException,
+)
 from rclpy.parameter import Parameter
 
 from panto_sim.model.params import PantographParameters, ParameterError, reference_parameters

@@ -7,9 +7,17 @@ turns them into ``rclpy.qos.QoSProfile`` objects (and re-exports the topic names
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from panto_sim import topics
-from panto_sim.topics import (CLOCK_TOPIC, COMMAND_TOPIC, CONTACT_FORCE_TOPIC,
-                              DIAGNOSTICS_TOPIC, PROGRESS_TOPIC, RUN_INFO_TOPIC, STATE_TOPIC,
-                              STREAM_DEPTH, SUPPORT_TOPIC)
+from panto_sim.topics import (
+    CLOCK_TOPIC,
+    COMMAND_TOPIC,
+    CONTACT_FORCE_TOPIC,
+    DIAGNOSTICS_TOPIC,
+    PROGRESS_TOPIC,
+    RUN_INFO_TOPIC,
+    STATE_TOPIC,
+    STREAM_DEPTH,
+    SUPPORT_TOPIC,
+)
 
 __all__ = ['CLOCK_TOPIC', 'COMMAND_TOPIC', 'CONTACT_FORCE_TOPIC', 'DIAGNOSTICS_TOPIC',
            'PROGRESS_TOPIC', 'RUN_INFO_TOPIC', 'STATE_TOPIC', 'STREAM_DEPTH', 'SUPPORT_TOPIC',
