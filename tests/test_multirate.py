@@ -131,7 +131,7 @@ def test_horizon_from_a_measured_state_with_a_support_preview(params):
     short = PantographOCP(params, load_config(horizon=1.0, control_dt=0.02, dt=0.005),
                           z0=Z[j0], support=(long.s_stage[j0:j0 + 200],
                                              long.sd_stage[j0:j0 + 200]),
-                          partition=(long._dep0, long._ind0))
+                          partition=long.partition)
     Zs, Fs = short.simulate(u[k0:k0 + 50])
     assert np.array_equal(Zs, Z[j0:j0 + 201]) and np.array_equal(Fs[:-1], F[j0:j0 + 200])
     assert Fs[-1] == pytest.approx(F[j0 + 200], abs=1e-9)   # s(t0 + T) from the step's end

@@ -127,6 +127,11 @@ class PantographOCP:
         self._dep0 = np.array(dep, dtype=np.int64)
         self._ind0 = np.array(ind, dtype=np.int64)
 
+    @property
+    def partition(self) -> tuple:
+        """(dep, ind): the coordinate partition every sweep starts from (copies)."""
+        return self._dep0.copy(), self._ind0.copy()
+
     def set_support(self, s_stage, sd_stage) -> None:
         """Support s [m], s_dot [m/s] at the stage times of each integration step, (M, 3)."""
         s_stage = np.array(s_stage, dtype=np.float64)
