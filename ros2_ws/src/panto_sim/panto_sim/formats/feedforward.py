@@ -71,10 +71,6 @@ class Feedforward:
             raise IndexError(f'step {k} outside the feedforward horizon of {self.steps} steps')
         return float(self.u[k])
 
-    def value_at(self, t: float) -> float:
-        """u(t) by zero-order hold on the control grid (t on the grid selects its own step)."""
-        return self.value_at_step(int(np.floor(t / self.dt + 1e-6)))
-
     def substeps(self, dt: float) -> int:
         """n = control_dt / dt, simulation steps per control interval (FeedforwardFileError
         unless a whole number >= 1)."""
