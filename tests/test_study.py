@@ -25,9 +25,12 @@ def test_study_runs_the_paper_study_end_to_end(tmp_path):
     for name in ('uncontrolled.mcap', 'controlled.mcap', 'uncontrolled.rrd', 'controlled.rrd',
                  'comparison.rrd', 'report.txt', 'study_force.png', 'study_histogram.png'):
         assert (out / name).stat().st_size > 0, name
-    params = load_parameters()
+    from panto_control.cli.study import study_grid
     from panto_control.controllers.registry import reference_feedforward_file
-    u = read_feedforward(reference_feedforward_file()).u[:params.steps]
+    feedforward = read_feedforward(reference_feedforward_file())
+    params, dt = study_grid(feedforward, load_parameters())    # the file's integration step
+    assert dt == feedforward.metadata['integration_dt']
+    u = feedforward.held(params.dt, params.steps)
     expected = {'uncontrolled': simulate(params).contact_force,
                 'controlled': simulate(params, u=u).contact_force}
     for name, offline in expected.items():

@@ -101,6 +101,17 @@ def report_lines(recordings: dict, forces: dict, params) -> list:
     return lines
 
 
+def study_grid(feedforward, params):
+    """(parameters, dt) of the study's runs: the simulator integrates on the step the
+    feedforward was optimized for (its ``integration_dt``; else the parameter file's dt),
+    holding each control value over its substeps (raises FeedforwardFileError if the file
+    does not fit)."""
+    dt = float(feedforward.metadata.get('integration_dt') or params.dt)
+    params = params.replace(dt=dt)
+    feedforward.check_fits(params.dt, params.duration)
+    return params, dt
+
+
 def run(args):
     from panto_control.controllers.registry import feedforward_path
     from panto_sim.formats.feedforward import read_feedforward
@@ -125,7 +136,7 @@ def run(args):
             progress.done(feedforward)
         cfg = RunConfig(mode='lockstep', params_file=args.params, record_dir=out_dir,
                         feedforward_file=feedforward)
-        read_feedforward(feedforward_path(cfg)).check_fits(params.dt, params.duration)
+        params, cfg.dt = study_grid(read_feedforward(feedforward_path(cfg)), params)
     except (ValueError, OSError) as exc:
         raise CliError(str(exc)) from None
     recordings = {}
