@@ -197,6 +197,10 @@ BAD_SPECS = {
     'bad choice': ("controllers: [{name: optimal_feedforward, knowledge: oracle}]\n",
                    'must be one of model, plant'),
     'bad grid': ("controllers: [none]\nrun: {dt: 0.003, duration: 1.0}\n", 'whole number'),
+    'feedforward grid': ("controllers: [feedforward]\nrun: {dt: 0.003, duration: 3.0}\n",
+                         'control_dt = 0.02 s is not a whole number of simulation steps'),
+    'feedforward horizon': ("controllers: [feedforward]\nrun: {dt: 0.002, duration: 12.0}\n",
+                            'feedforward covers 10 s'),
 }
 
 
