@@ -18,8 +18,13 @@ from dataclasses import dataclass
 import numpy as np
 
 from panto_sim.model import kernels
+from panto_sim.model._generated import PARAM_NAMES
 from panto_sim.model.reference import PantographModel, support_motion
 from panto_sim.model.params import PantographParameters
+
+
+#: Index of the uplift force p1 in the kernel parameter vector (per-step uplift input).
+_P1_INDEX = PARAM_NAMES.index('p1')
 
 
 class SimulationError(RuntimeError):
@@ -136,10 +141,18 @@ class Integrator:
         return self._ind0.copy()
 
     # -- one step (nodes) -----------------------------------------------------------
-    def step(self, z, u, s3, sd3, k: int = 0) -> np.ndarray:
-        """Advance z (8,) by one step with u [N] held and support samples s3, sd3 (3,)."""
+    def step(self, z, u, s3, sd3, k: int = 0, p1=None) -> np.ndarray:
+        """Advance z (8,) by one step with u [N] held and support samples s3, sd3 (3,).
+
+        ``p1`` [N]: the uplift force of this step (:mod:`panto_sim.model.uplift`); None keeps
+        the parameter set's p1.
+        """
         out = np.empty(8)
-        status = kernels.rk4_step(self.P, np.asarray(z, dtype=np.float64), float(u),
+        P = self.P
+        if p1 is not None:
+            P = self.P.copy()
+            P[_P1_INDEX] = p1
+        status = kernels.rk4_step(P, np.asarray(z, dtype=np.float64), float(u),
                                   np.asarray(s3, dtype=np.float64),
                                   np.asarray(sd3, dtype=np.float64), self.dt,
                                   self._step_dep, self._step_ind, self.projection, out)

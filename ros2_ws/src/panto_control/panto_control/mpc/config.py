@@ -1,0 +1,212 @@
+"""Settings of the receding-horizon controller (``config/mpc.yaml``), validated.
+
+Sections (every key optional; unknown keys are errors, each message names the key):
+
+* ``horizon``: ``control_dt`` [s] (u piecewise constant over it), ``substeps`` (integration
+  steps of the internal model per control interval: model step = control_dt / substeps),
+  ``length`` [s] (prediction horizon, a whole number of control intervals), ``lead_steps``
+  (plant steps between the measured state and the control boundary it is used for);
+* ``cost``: the weights and references of eqs. (89)-(92); defaults are the paper's
+  (:class:`panto_control.ocp.problem.FeedforwardConfig`), except ``Q_T_horizon``, the
+  terminal weight at the end of a receding horizon (default 0: no terminal term);
+  ``Q_T`` applies when the horizon reaches the end of the run (then the last solves are
+  the tail of the offline problem);
+* ``solver``: ``max_iter`` (Gauss-Newton iterations per sample; 1 = real-time iteration),
+  ``tol`` [N] (step size at which a multi-iteration solve stops), ``u_max`` [N] (box on u),
+  ``deadline`` [s] (wall-time budget of one solve in realtime operation; 0 = none);
+* ``support``: ``mode`` = ``preview`` (the catenary's published lookahead, the known line
+  geometry ahead) or ``model`` (eq. 1 with the controller's own parameter file);
+* ``uplift``: the offset-free loop on the pneumatic uplift (see :mod:`panto_control.mpc.
+  offset_free`): ``enabled``, ``tau`` [s] (the controller's model of the actuator lag),
+  ``p_min``/``p_max`` [N], ``gain`` [1/s] (integral action on the force error, scaled by the
+  model's static gain), ``observer_tau`` [s] (disturbance-estimate filter).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass, fields, replace
+
+from panto_sim.model.params import package_share
+
+from panto_control.ocp.problem import N_STATE, STATE_NAMES, FeedforwardConfig
+
+_PAPER = FeedforwardConfig()
+SUPPORT_MODES = ('preview', 'model')
+
+
+class MpcConfigError(ValueError):
+    """A bad MPC setting; the message names the key and the rule."""
+
+
+def _number(name, value, low=None, strict=False) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) \
+            or not math.isfinite(value):
+        raise MpcConfigError(f'{name} = {value!r}: expected a finite number')
+    value = float(value)
+    if low is not None and (value <= low if strict else value < low):
+        raise MpcConfigError(f'{name} = {value:g}: must be {">" if strict else ">="} {low:g}')
+    return value
+
+
+def _integer(name, value, low) -> int:
+    if isinstance(value, bool) or not isinstance(value, int):
+        raise MpcConfigError(f'{name} = {value!r}: expected an integer')
+    if value < low:
+        raise MpcConfigError(f'{name} = {value}: must be >= {low}')
+    return value
+
+
+def _weights(name, value) -> tuple:
+    if isinstance(value, (int, float)) and not isinstance(value, bool):
+        value = [value] * N_STATE
+    if not isinstance(value, (list, tuple)) or len(value) != N_STATE:
+        raise MpcConfigError(f'{name} = {value!r}: expected a number or {N_STATE} numbers '
+                             f'({", ".join(STATE_NAMES)})')
+    return tuple(_number(f'{name}[{i}]', v) for i, v in enumerate(value))
+
+
+@dataclass(frozen=True)
+class MpcConfig:
+    """All MPC settings (flat; the YAML sections group them). SI units."""
+
+    # horizon
+    control_dt: float = 0.02
+    substeps: int = 5
+    length: float = 0.5
+    lead_steps: int = 1
+    # cost, eqs. (89)-(92)
+    Q_z: tuple = _PAPER.Q_z
+    Q_u: float = _PAPER.Q_u
+    Q_F: float = _PAPER.Q_F
+    Q_T: tuple = _PAPER.Q_T
+    Q_T_horizon: tuple = (0.0,) * N_STATE
+    z_ref: tuple = _PAPER.z_ref
+    u_ref: float = _PAPER.u_ref
+    F_ref: float = _PAPER.F_ref
+    # solver
+    max_iter: int = 1
+    tol: float = 1e-3
+    u_max: float = 1000.0
+    deadline: float = 0.0
+    # support prediction
+    support_mode: str = 'preview'
+    # offset-free uplift loop
+    uplift_enabled: bool = True
+    uplift_tau: float = 0.3
+    uplift_p_min: float = 2000.0
+    uplift_p_max: float = 3600.0
+    uplift_gain: float = 2.0
+    observer_tau: float = 0.1
+
+    def __post_init__(self):
+        set_ = object.__setattr__
+        for name in ('control_dt', 'length', 'uplift_tau', 'observer_tau'):
+            set_(self, name, _number(name, getattr(self, name), 0.0, strict=True))
+        for name in ('Q_u',):
+            set_(self, name, _number(name, getattr(self, name), 0.0, strict=True))
+        for name in ('Q_F', 'tol', 'u_max', 'deadline', 'uplift_gain'):
+            set_(self, name, _number(name, getattr(self, name), 0.0))
+        for name in ('u_ref', 'F_ref', 'uplift_p_min', 'uplift_p_max'):
+            set_(self, name, _number(name, getattr(self, name)))
+        for name in ('Q_z', 'Q_T', 'Q_T_horizon', 'z_ref'):
+            set_(self, name, _weights(name, getattr(self, name)))
+            if name != 'z_ref' and min(getattr(self, name)) < 0.0:
+                raise MpcConfigError(f'{name}: weights must be >= 0')
+        set_(self, 'substeps', _integer('substeps', self.substeps, 1))
+        set_(self, 'lead_steps', _integer('lead_steps', self.lead_steps, 1))
+        set_(self, 'max_iter', _integer('max_iter', self.max_iter, 1))
+        intervals = round(self.length / self.control_dt)
+        if intervals < 1 or abs(intervals * self.control_dt - self.length) > 1e-9:
+            raise MpcConfigError(f'length = {self.length:g} s: must be a whole number (>= 1) '
+                                 f'of control intervals of {self.control_dt:g} s')
+        if self.support_mode not in SUPPORT_MODES:
+            raise MpcConfigError(f'support.mode = {self.support_mode!r}: must be one of '
+                                 f'{", ".join(SUPPORT_MODES)}')
+        if not isinstance(self.uplift_enabled, bool):
+            raise MpcConfigError(f'uplift.enabled = {self.uplift_enabled!r}: expected true '
+                                 f'or false')
+        if not 0.0 < self.uplift_p_min <= self.uplift_p_max:
+            raise MpcConfigError(f'uplift limits [{self.uplift_p_min:g}, '
+                                 f'{self.uplift_p_max:g}] N: need 0 < p_min <= p_max')
+
+    @property
+    def model_dt(self) -> float:
+        """Integration step of the internal model [s]."""
+        return self.control_dt / self.substeps
+
+    @property
+    def intervals(self) -> int:
+        """Control intervals M of the horizon (its decision variables)."""
+        return int(round(self.length / self.control_dt))
+
+    def replace(self, **changes) -> 'MpcConfig':
+        """A validated copy; ``None`` values are ignored."""
+        return replace(self, **{k: v for k, v in changes.items() if v is not None})
+
+
+#: YAML section -> {key in the file: MpcConfig field}.
+SECTIONS = {
+    'horizon': {'control_dt': 'control_dt', 'substeps': 'substeps', 'length': 'length',
+                'lead_steps': 'lead_steps'},
+    'cost': {name: name for name in ('Q_z', 'Q_u', 'Q_F', 'Q_T', 'Q_T_horizon', 'z_ref',
+                                     'u_ref', 'F_ref')},
+    'solver': {'max_iter': 'max_iter', 'tol': 'tol', 'u_max': 'u_max',
+               'deadline': 'deadline'},
+    'support': {'mode': 'support_mode'},
+    'uplift': {'enabled': 'uplift_enabled', 'tau': 'uplift_tau', 'p_min': 'uplift_p_min',
+               'p_max': 'uplift_p_max', 'gain': 'uplift_gain',
+               'observer_tau': 'observer_tau'},
+}
+
+
+def default_config_file() -> str:
+    """Path of ``panto_control/config/mpc.yaml``."""
+    return os.path.join(package_share('panto_control'), 'config', 'mpc.yaml')
+
+
+def load_config(path: str | None = None, **overrides) -> MpcConfig:
+    """Read and validate an MPC YAML file (default: the package's mpc.yaml).
+
+    Raises
+    ------
+    MpcConfigError
+        One line naming the file, the key and the rule.
+    """
+    import yaml
+
+    path = path or default_config_file()
+    try:
+        with open(path, encoding='utf-8') as stream:
+            document = yaml.safe_load(stream) or {}
+    except OSError as exc:
+        raise MpcConfigError(f'MPC config {path!r} cannot be read: {exc.strerror}') from None
+    except yaml.YAMLError as exc:
+        text = str(exc).replace('\n', ' ')
+        raise MpcConfigError(f'MPC config {path!r} is not valid YAML: {text}') from None
+    if not isinstance(document, dict):
+        raise MpcConfigError(f'MPC config {path!r}: expected a mapping of the sections '
+                             f'{", ".join(SECTIONS)}')
+    values = {}
+    for section, entries in document.items():
+        keys = SECTIONS.get(section)
+        if keys is None:
+            raise MpcConfigError(f'MPC config {path!r}: unknown section {section!r}; known: '
+                                 f'{", ".join(SECTIONS)}')
+        if not isinstance(entries, dict):
+            raise MpcConfigError(f'MPC config {path!r}: section {section!r} must be a mapping')
+        for key, value in entries.items():
+            if key not in keys:
+                raise MpcConfigError(f'MPC config {path!r}: unknown key {section}.{key}; '
+                                     f'known: {", ".join(keys)}')
+            values[keys[key]] = value
+    try:
+        return MpcConfig(**values).replace(**overrides)
+    except MpcConfigError as exc:
+        raise MpcConfigError(f'MPC config {path!r}: {exc}') from None
+
+
+def config_fields() -> list:
+    """Names of the MpcConfig fields (for the node's parameter declarations)."""
+    return [f.name for f in fields(MpcConfig)]

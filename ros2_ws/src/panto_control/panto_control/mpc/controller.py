@@ -1,0 +1,209 @@
+"""The receding-horizon controller as a per-step controller object (ROS-free).
+
+Timing (the lockstep protocol of the simulator): at plant step k the simulator publishes
+F_k, waits for the command of step k, then publishes the state z_k. So when the command of
+a control boundary b (a multiple of n_p = control_dt / plant_dt) is due, the newest state
+is z_{b-1}. The controller uses z_{b-L} (L = ``lead_steps`` >= 1, the compute budget in
+plant steps), predicts z_b with its own model from its own commands u_{b-L}..u_{b-1}, the
+support preview and its uplift model, and solves the horizon problem from there; the
+first interval's u is the command of the plant steps b .. b + n_p - 1. At b = 0 (no state
+published yet) the initial state of its own parameter file is used.
+
+Per boundary: warm start = the previous solution shifted by one interval (last value
+repeated); :class:`panto_control.mpc.solver.GaussNewtonSolver` (one Gauss-Newton step by
+default: the real-time iteration); the horizon is cut at the end of the run when the run
+length is known (there Q_T applies: the last solves are the tail of the offline problem).
+
+Deadline policy: with ``deadline`` > 0, a solve that takes longer (wall time, measured by
+the injected ``clock``) is an overrun: the shifted previous plan is applied for that
+interval (what a realtime loop has on time) and the late solution only seeds the next warm
+start. The node additionally publishes the shifted plan before solving in realtime mode,
+so the simulator holds it if the new commands come too late.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from panto_sim.model.integrator import Integrator, initial_state, choose_partition
+
+from panto_control.mpc.config import MpcConfig
+from panto_control.mpc.horizon import HorizonProblem
+from panto_control.mpc.offset_free import OffsetFree
+from panto_control.mpc.solver import GaussNewtonSolver
+from panto_control.mpc.support import SupportPredictor
+
+
+@dataclass
+class Measurement:
+    """What a controller receives at plant step k, before it commands step k.
+
+    Attributes
+    ----------
+    step : int
+        Plant step k.
+    force : float
+        Contact force F_k [N] (``/contact_force``; possibly noisy).
+    state : ndarray, shape (8,) or None
+        z_{k-1}, the newest published state (None at k = 0).
+    state_force : float
+        F_{k-1} reported with that state [N] (NaN at k = 0).
+    """
+
+    step: int
+    force: float
+    state: np.ndarray | None = None
+    state_force: float = math.nan
+
+
+@dataclass
+class Command:
+    """A controller's output for one plant step: u [N] and the uplift command [N] or None."""
+
+    u: float
+    uplift: float | None = None
+
+
+@dataclass
+class MpcStats:
+    """Per-boundary records of a run."""
+
+    iterations: list = field(default_factory=list)
+    solve_time: list = field(default_factory=list)       # wall time per solve [s]
+    cost: list = field(default_factory=list)
+    overruns: int = 0
+
+
+class MpcController:
+    """Receding-horizon contact-force controller (see the module docstring).
+
+    Parameters
+    ----------
+    model_params : PantographParameters
+        The controller's own model (its parameter file; never the plant's).
+    config : MpcConfig
+    plant_dt : float
+        The simulator's step [s]; control_dt must be a whole number of it.
+    steps : int or None
+        Run length in plant steps (cuts the horizon at the end); None = unknown.
+    clock : callable
+        Wall clock for the deadline policy (default time.perf_counter).
+    """
+
+    name = 'mpc'
+
+    def __init__(self, model_params, config: MpcConfig, plant_dt: float,
+                 steps: int | None = None, clock=time.perf_counter):
+        self.params = model_params
+        self.config = config
+        self.plant_dt = float(plant_dt)
+        ratio = config.control_dt / self.plant_dt
+        self.n_p = int(round(ratio))
+        if self.n_p < 1 or abs(self.n_p - ratio) > 1e-9 * ratio:
+            raise ValueError(f'control_dt = {config.control_dt:g} s is not a whole number of '
+                             f'plant steps of {self.plant_dt:g} s')
+        self.steps = steps
+        self.clock = clock
+        self.problem = HorizonProblem(model_params, config)
+        self.solver = GaussNewtonSolver(self.problem, config.u_max, config.max_iter,
+                                        config.tol)
+        self.predictor = Integrator(model_params, dt=self.plant_dt)
+        self.support = SupportPredictor(model_params, self.plant_dt, config.support_mode)
+        self.offset_free = OffsetFree(model_params, config, self.predictor)
+        self.reset()
+
+    def reset(self):
+        """Forget the run (a new run starts at step 0)."""
+        dep, ind = choose_partition(self.params.q0)
+        self.z_initial = initial_state(self.params, dep, ind)
+        self.states = {}                  # step -> measured state
+        self.commands = {}                # step -> (u, p1 of the uplift model)
+        self.warm = np.zeros(self.config.intervals)
+        self.plan = self.warm.copy()
+        self.plan_start = 0
+        self.stats = MpcStats()
+        self.support.samples.clear()
+        self.offset_free.reset()
+
+    # ------------------------------------------------------------------ inputs
+    def support_sample(self, step: int, s3, sd3) -> None:
+        """A support preview sample (``/catenary/support`` of plant step ``step``)."""
+        self.support.put(step, s3, sd3)
+
+    def command(self, meas: Measurement) -> Command:
+        """The command of plant step ``meas.step``."""
+        k = meas.step
+        if meas.state is not None:
+            self.states[k - 1] = np.asarray(meas.state, dtype=float)
+            self.offset_free.observe_state(k - 1, self.states, self.commands, self.support,
+                                           meas.state_force)
+        self.offset_free.observe_force(k, meas.force)
+        uplift = self.offset_free.decide(k)
+        if k % self.n_p == 0:
+            self._replan(k)
+        u = float(self.plan[(k - self.plan_start) // self.n_p])
+        self.commands[k] = (u, self.offset_free.advance())
+        self._forget(k)
+        return Command(u=u, uplift=uplift)
+
+    # ------------------------------------------------------------------ the solve
+    def boundary_state(self, b: int) -> np.ndarray:
+        """z_b predicted by the model from z_{b-L} (or the file's initial state)."""
+        start = b - self.config.lead_steps
+        if start >= 0 and start in self.states:
+            z = self.states[start]
+        else:
+            start, z = 0, self.z_initial
+        for k in range(start, b):
+            u, p1 = self.commands.get(k, (0.0, None))
+            s3, sd3 = self.support.plant_stages(k)
+            z = self.predictor.step(z, u + self.offset_free.u_offset, s3, sd3, k,
+                                    p1=self.offset_free.model_p1(p1))
+        return z
+
+    def _horizon_steps(self, b: int) -> tuple:
+        """(model steps of the horizon from boundary b, whether it ends the run)."""
+        n = self.config.intervals * self.config.substeps
+        if self.steps is None:
+            return n, False
+        left = (self.steps - b) * self.plant_dt / self.config.model_dt
+        left = int(round(left))
+        return (left, True) if left <= n else (n, False)
+
+    def _replan(self, b: int):
+        z0 = self.boundary_state(b)
+        n, terminal = self._horizon_steps(b)
+        t_b = b * self.plant_dt
+        s, sd = self.support.stages(t_b, self.config.model_dt, n)
+        p1 = self.offset_free.p1_horizon(n, self.config.model_dt)
+        self.problem.set_horizon(z0, s, sd, p1, self.offset_free.u_offset,
+                                 self.offset_free.F_offset, terminal=terminal)
+        m = self.problem.intervals
+        shifted = np.append(self.warm[1:], self.warm[-1])[:m]
+        if shifted.shape[0] < m:
+            shifted = np.pad(shifted, (0, m - shifted.shape[0]), mode='edge')
+        start = self.clock()
+        result = self.solver.solve(shifted)
+        elapsed = self.clock() - start
+        st = self.stats
+        st.iterations.append(result.iterations)
+        st.solve_time.append(elapsed)
+        st.cost.append(result.cost)
+        self.warm = result.u
+        if self.config.deadline > 0.0 and elapsed > self.config.deadline:
+            st.overruns += 1
+            self.plan = shifted              # the shifted previous plan, on time
+        else:
+            self.plan = result.u
+        self.plan_start = b
+
+    def _forget(self, k: int):
+        keep = k - self.config.lead_steps - self.n_p - 2
+        for store in (self.states, self.commands):
+            for old in [j for j in store if j < keep]:
+                del store[old]
+        self.support.forget_before(keep)
