@@ -98,11 +98,12 @@ class MpcConfig:
     uplift_p_min: float = 2000.0
     uplift_p_max: float = 3600.0
     uplift_gain: float = 2.0
-    observer_tau: float = 0.1
+    observer_tau: float = 1.0
+    feature_delay: float = 0.04
 
     def __post_init__(self):
         set_ = object.__setattr__
-        for name in ('control_dt', 'length', 'uplift_tau', 'observer_tau'):
+        for name in ('control_dt', 'length', 'uplift_tau', 'observer_tau', 'feature_delay'):
             set_(self, name, _number(name, getattr(self, name), 0.0, strict=True))
         for name in ('Q_u',):
             set_(self, name, _number(name, getattr(self, name), 0.0, strict=True))
@@ -157,7 +158,7 @@ SECTIONS = {
     'support': {'mode': 'support_mode'},
     'uplift': {'enabled': 'uplift_enabled', 'tau': 'uplift_tau', 'p_min': 'uplift_p_min',
                'p_max': 'uplift_p_max', 'gain': 'uplift_gain',
-               'observer_tau': 'observer_tau'},
+               'observer_tau': 'observer_tau', 'feature_delay': 'feature_delay'},
 }
 
 

@@ -113,7 +113,7 @@ class MpcController:
                                         config.tol)
         self.predictor = Integrator(model_params, dt=self.plant_dt)
         self.support = SupportPredictor(model_params, self.plant_dt, config.support_mode)
-        self.offset_free = OffsetFree(model_params, config, self.predictor)
+        self.offset_free = OffsetFree(model_params, config, self.predictor, self.support)
         self.reset()
 
     def reset(self):
@@ -161,8 +161,9 @@ class MpcController:
         for k in range(start, b):
             u, p1 = self.commands.get(k, (0.0, None))
             s3, sd3 = self.support.plant_stages(k)
-            z = self.predictor.step(z, u + self.offset_free.u_offset, s3, sd3, k,
-                                    p1=self.offset_free.model_p1(p1))
+            t = k * self.plant_dt
+            z = self.predictor.step(z, self.offset_free.model_u(u, t), s3, sd3, k,
+                                    p1=self.offset_free.model_p1(p1, t))
         return z
 
     def _horizon_steps(self, b: int) -> tuple:
@@ -179,9 +180,8 @@ class MpcController:
         n, terminal = self._horizon_steps(b)
         t_b = b * self.plant_dt
         s, sd = self.support.stages(t_b, self.config.model_dt, n)
-        p1 = self.offset_free.p1_horizon(n, self.config.model_dt)
-        self.problem.set_horizon(z0, s, sd, p1, self.offset_free.u_offset,
-                                 self.offset_free.F_offset, terminal=terminal)
+        p1, u_offset, F_offset = self.offset_free.horizon_inputs(t_b, n, self.config.model_dt)
+        self.problem.set_horizon(z0, s, sd, p1, u_offset, F_offset, terminal=terminal)
         m = self.problem.intervals
         shifted = np.append(self.warm[1:], self.warm[-1])[:m]
         if shifted.shape[0] < m:
@@ -202,7 +202,8 @@ class MpcController:
         self.plan_start = b
 
     def _forget(self, k: int):
-        keep = k - self.config.lead_steps - self.n_p - 2
+        history = self.config.feature_delay / self.plant_dt
+        keep = k - self.config.lead_steps - self.n_p - int(math.ceil(history)) - 2
         for store in (self.states, self.commands):
             for old in [j for j in store if j < keep]:
                 del store[old]

@@ -64,7 +64,7 @@ class HorizonProblem:
         self.sweeps = 0
 
     # ------------------------------------------------------------------ per sample
-    def set_horizon(self, z0, s_stage, sd_stage, p1_steps, u_offset=0.0, F_offset=0.0,
+    def set_horizon(self, z0, s_stage, sd_stage, p1_steps, u_offset=None, F_offset=None,
                     terminal=False):
         """The data of one sample.
 
@@ -77,8 +77,11 @@ class HorizonProblem:
             1 <= M <= the configured intervals, or a shorter tail (the run's end).
         p1_steps : ndarray, shape (N,)
             Uplift force over each model step [N].
-        u_offset, F_offset : float
-            Input disturbance [N] and force offset [N] of the offset-free model.
+        u_offset : ndarray, shape (N,), optional
+            Input disturbance over each model step [N] (default 0).
+        F_offset : ndarray, shape (N+1,), optional
+            Force offset at each node [N]: the model's F plus it is the predicted F
+            (default 0).
         terminal : bool
             The horizon ends at the end of the run: Q_T applies (else Q_T_horizon).
         """
@@ -91,8 +94,10 @@ class HorizonProblem:
         self.s_stage = np.ascontiguousarray(s_stage, dtype=np.float64)
         self.sd_stage = np.ascontiguousarray(sd_stage, dtype=np.float64)
         self.p1_steps = np.ascontiguousarray(p1_steps, dtype=np.float64)
-        self.u_offset = float(u_offset)
-        self.F_target = self.config.F_ref - float(F_offset)   # model F + F_d -> F~
+        self.u_offset = np.zeros(n) if u_offset is None else \
+            np.ascontiguousarray(u_offset, dtype=np.float64)
+        F_offset = np.zeros(n + 1) if F_offset is None else np.asarray(F_offset, dtype=float)
+        self.F_target = np.ascontiguousarray(self.config.F_ref - F_offset)  # F + F_d -> F~
         self.QT = np.array(self.config.Q_T if terminal else self.config.Q_T_horizon)
         w = np.full(n + 1, self.h)                            # trapezoid weights times h
         w[0] = 0.0                                            # z_0 is given: a constant
@@ -124,7 +129,7 @@ class HorizonProblem:
     def _state_force_cost(self):
         n = self.N
         dz = self._Z[1:n + 1] - self.z_ref
-        eF = self._F[1:n + 1] - self.F_target
+        eF = self._F[1:n + 1] - self.F_target[1:]
         w = self.w[1:]
         running = 0.5 * float(w @ ((dz * dz) @ self.Qz)) + \
             0.5 * self.config.Q_F * float(w @ (eF * eF))

@@ -39,6 +39,7 @@ from panto_sim.model.integrator import Integrator, choose_partition
 from panto_sim.model.uplift import UpliftActuator, UpliftParameters
 
 from panto_control.mpc import sensitivity
+from panto_control.mpc.disturbance import SupportRegression
 
 #: Duration [s] of the settling runs that give the model's static gains, and of the
 #: averaging window at their end.
@@ -50,7 +51,7 @@ GAIN_DU = 50.0
 
 
 def static_gains(params, dt: float = 0.004) -> tuple:
-    """(dF/dp1, dF/du) of the model's static equilibrium at s = 0 [N/N].
+    """(F_eq [N], dF/dp1, dF/du [N/N]) of the model's static equilibrium at s = 0.
 
     From settled runs of the model (mean of the last SETTLE_AVERAGE s of SETTLE_TIME s).
     """
@@ -65,7 +66,7 @@ def static_gains(params, dt: float = 0.004) -> tuple:
     base = settled(params, 0.0)
     g_p = (settled(params.replace(p1=params.p1 + GAIN_DP1), 0.0) - base) / GAIN_DP1
     g_u = (settled(params, GAIN_DU) - base) / GAIN_DU
-    return g_p, g_u
+    return base, g_p, g_u
 
 
 class OffsetFree:
@@ -78,9 +79,11 @@ class OffsetFree:
     config : MpcConfig
     predictor : Integrator
         The model at the plant step (for the one-step predictions).
+    support : SupportPredictor
+        The support the disturbance features are computed from.
     """
 
-    def __init__(self, params, config, predictor: Integrator):
+    def __init__(self, params, config, predictor: Integrator, support):
         self.params = params
         self.config = config
         self.predictor = predictor
@@ -88,54 +91,68 @@ class OffsetFree:
         self.enabled = config.uplift_enabled
         self.lag = UpliftParameters(tau=config.uplift_tau, p_min=config.uplift_p_min,
                                     p_max=config.uplift_p_max)
-        self.g_p, self.g_u = static_gains(params)
-        self.gain = self.dt / config.observer_tau
+        self.F_eq, self.g_p, self.g_u = static_gains(params)
+        self.inputs = SupportRegression(support, 2, config.feature_delay,
+                                        config.observer_tau, self.dt)
+        self.force = SupportRegression(support, 1, config.feature_delay,
+                                       config.observer_tau, self.dt)
+        self._work = sensitivity.step_workspace()
         self.reset()
 
     def reset(self):
-        self.d_p = 0.0                    # uplift-channel disturbance [N]
-        self.u_offset = 0.0               # actuator-channel disturbance d_u [N]
-        self.F_offset = 0.0               # reported minus model contact force [N]
+        self.inputs.reset()
+        self.force.reset()
         self.trim = 0.0                   # integral trim of the uplift [N]
         self.actuator = UpliftActuator(self.params.p1, self.dt, self.lag)
         self.target = None                # uplift command of the current step
-        self._step_p1 = None
 
     # ------------------------------------------------------------------ estimates
+    def disturbance(self, times) -> tuple:
+        """(d_p, d_u) at ``times`` [N]: two arrays."""
+        d = self.inputs.predict(np.atleast_1d(times))
+        return d[:, 0], d[:, 1]
+
+    def model_p1(self, p1_step, t: float) -> float:
+        """The model's p1 over the plant step at t whose uplift-model value is ``p1_step``."""
+        base = self.params.p1 if p1_step is None else p1_step
+        return base + float(self.disturbance(t)[0][0])
+
+    def model_u(self, u: float, t: float) -> float:
+        """The model's input for the command u over the plant step at t [N]."""
+        return u + float(self.disturbance(t)[1][0])
+
     def observe_state(self, j, states, commands, support, force=math.nan) -> None:
         """Update the estimates with the measured state z_j (and its reported F_j)."""
         z = states[j]
+        t_j = j * self.dt
         if math.isfinite(force):
             s3, sd3 = support.plant_stages(j)
             model_force = self.predictor.contact_force(z, s3[0], sd3[0])
-            self.F_offset += self.gain * (force - model_force - self.F_offset)
+            self.force.update(t_j, [force - model_force])
         if j - 1 not in states or j - 1 not in commands:
             return
-        u, p1 = commands[j - 1]
+        u, p1_step = commands[j - 1]
+        t = t_j - self.dt
         s3, sd3 = support.plant_stages(j - 1)
-        p1 = self.model_p1(p1)
-        z_prev = states[j - 1]
-        out = np.empty(8)
-        Jz = np.empty((8, 8))
-        Ju = np.empty(8)
+        (d_p,), (d_u,) = self.disturbance(t)
+        p1 = (self.params.p1 if p1_step is None else p1_step) + d_p
+        z_prev = np.ascontiguousarray(states[j - 1])
+        out, Jz, Ju = np.empty(8), np.empty((8, 8)), np.empty(8)
         dep, ind = choose_partition(z_prev[:4])
         P = self.predictor.P.copy()
         P[sensitivity.P1_INDEX] = p1
-        status = sensitivity.step_and_jacobian(
-            P, np.ascontiguousarray(z_prev), u + self.u_offset, s3, sd3, self.dt, dep, ind,
-            True, out, Jz, Ju, sensitivity.step_workspace())
+        status = sensitivity.step_and_jacobian(P, z_prev, u + d_u, s3, sd3, self.dt, dep, ind,
+                                               True, out, Jz, Ju, self._work)
         if status != 0:
             return
-        z_p1 = self.predictor.step(z_prev, u + self.u_offset, s3, sd3, j - 1, p1=p1 + 1.0)
+        z_p1 = self.predictor.step(z_prev, u + d_u, s3, sd3, j - 1, p1=p1 + 1.0)
         velocities = 4 + ind
         S = np.column_stack([(z_p1 - out)[velocities], Ju[velocities]])
-        error = (z - out)[velocities]
         try:
-            increment = np.linalg.solve(S, error)
+            increment = np.linalg.solve(S, (z - out)[velocities])
         except np.linalg.LinAlgError:
             return
-        self.d_p += self.gain * increment[0]
-        self.u_offset += self.gain * increment[1]
+        self.inputs.update(t, [d_p + increment[0], d_u + increment[1]])
 
     def observe_force(self, k, force) -> None:
         """Integral trim of the uplift from the measured F_k [N] (conditional)."""
@@ -146,13 +163,13 @@ class OffsetFree:
         if self.lag.p_min < candidate < self.lag.p_max:
             self.trim += step
 
-    def model_p1(self, p1_step) -> float:
-        """The model's p1 for a step whose uplift-model value is ``p1_step`` (None: p1)."""
-        return (self.params.p1 if p1_step is None else p1_step) + self.d_p
-
     # ------------------------------------------------------------------ uplift
     def _feedforward(self) -> float:
-        return self.params.p1 - self.d_p - self.u_offset * self.g_u / self.g_p
+        """Uplift giving the model's equilibrium F~ with the static disturbances [N]."""
+        d_p, d_u = self.inputs.constant
+        F_d = self.force.constant[0]
+        return self.params.p1 + (self.config.F_ref - F_d - self.F_eq - self.g_u * d_u) \
+            / self.g_p - d_p
 
     def decide(self, k) -> float | None:
         """The uplift command of plant step k [N] (None when the loop is disabled)."""
@@ -164,18 +181,23 @@ class OffsetFree:
 
     def advance(self):
         """Advance the uplift model over the current step; its p1 there (None: parameter)."""
-        self._step_p1 = self.actuator.step(self.target)
-        return self._step_p1
+        return self.actuator.step(self.target)
 
-    def p1_horizon(self, n: int, h: float) -> np.ndarray:
-        """The model's p1 over n model steps of h [s] from now, the command held [N]."""
-        p_now = self.actuator.p1 if self.actuator.target is not None or \
-            self.target is not None else self.params.p1
-        if self.target is None:
-            values = np.full(n, p_now)
+    def horizon_inputs(self, t0: float, n: int, h: float) -> tuple:
+        """Model inputs over n model steps of h [s] from t0, the uplift command held.
+
+        Returns p1 (n,) [N] (lag model + d_p), u_offset (n,) [N] (d_u) and F_offset (n+1,)
+        [N] (F_d at the nodes).
+        """
+        times = t0 + h * np.arange(n + 1)
+        if self.actuator.target is None and self.target is None:
+            lag = np.full(n, self.params.p1)
         else:
+            target = self.target if self.target is not None else self.actuator.target
             tau = self.lag.tau
             decay = math.exp(-h / tau)
-            start = (p_now - self.target) * decay ** np.arange(n)
-            values = self.target + start * tau / h * (1.0 - decay)
-        return values + self.d_p
+            start = (self.actuator.p1 - target) * decay ** np.arange(n)
+            lag = target + start * tau / h * (1.0 - decay)
+        d_p, d_u = self.disturbance(times[:n])
+        F_offset = self.force.predict(times)[:, 0]
+        return lag + d_p, d_u, F_offset

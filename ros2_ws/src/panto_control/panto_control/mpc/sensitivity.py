@@ -233,8 +233,8 @@ def horizon_sweep(P, z0, u_ctrl, u_offset, p1_steps, n_sub, s_stage, sd_stage, d
     u_ctrl : ndarray, shape (M,)
         Piecewise-constant controls [N]: u_ctrl[j] is held over the steps j n_sub ..
         (j+1) n_sub - 1 (the last interval may be cut by N).
-    u_offset : float
-        Input disturbance added to every control [N] (offset-free model).
+    u_offset : ndarray, shape (N,)
+        Input disturbance added to the control of each step [N] (offset-free model).
     p1_steps : ndarray, shape (N,)
         Uplift force p1 [N] applied over each step (the lagged uplift of the model).
     n_sub : int
@@ -262,7 +262,7 @@ def horizon_sweep(P, z0, u_ctrl, u_offset, p1_steps, n_sub, s_stage, sd_stage, d
     for i in range(8):
         Z[0, i] = z0[i]
     for k in range(n):
-        u = u_ctrl[k // n_sub] + u_offset
+        u = u_ctrl[k // n_sub] + u_offset[k]
         Pk[P1_INDEX] = p1_steps[k]
         F[k] = _contact_force(Pk, Z[k], s_stage[k, 0], sd_stage[k, 0])
         if with_jac:
@@ -281,12 +281,13 @@ def horizon_sweep(P, z0, u_ctrl, u_offset, p1_steps, n_sub, s_stage, sd_stage, d
 
 
 @_jit
-def gauss_newton(Z, F, dF, Jz, Ju, n_sub, n_ctrl, w, Qz, z_ref, QF, F_ref, QT, X, H, g):
+def gauss_newton(Z, F, dF, Jz, Ju, n_sub, n_ctrl, w, Qz, z_ref, QF, F_target, QT, X, H, g):
     """Condensed Gauss-Newton matrix and gradient of the state/force cost of a horizon.
 
     The cost part handled here is sum_{k=1}^{N} w_k [1/2 sum_i Qz_i (z_k,i - z~_i)^2 +
-    1/2 QF (F_k - F~)^2] + 1/2 sum_i QT_i (z_N,i - z~_i)^2 (eqs. 89-90; ``w`` (N+1,) holds
-    the quadrature weight times dt, node 0 is fixed). The decision variables are the
+    1/2 QF (F_k - F^_k)^2] + 1/2 sum_i QT_i (z_N,i - z~_i)^2 (eqs. 89-90; ``w`` (N+1,) holds
+    the quadrature weight times dt, node 0 is fixed; ``F_target`` (N+1,) is F~ minus the
+    force offset of the offset-free model). The decision variables are the
     ``n_ctrl`` controls, followed (when H has n_ctrl + 8 rows) by the 8 components of the
     initial state, whose columns give the RTI feedback (initial-value embedding).
 
@@ -340,7 +341,7 @@ def gauss_newton(Z, F, dF, Jz, Ju, n_sub, n_ctrl, w, Qz, z_ref, QF, F_ref, QT, X
             for i in range(8):
                 acc += dF[kk, i] * X[i, a]
             Gk[a] = acc
-        eF = wk * QF * (F[kk] - F_ref)
+        eF = wk * QF * (F[kk] - F_target[kk])
         for ia in range(na):
             a = cols[ia]
             acc = eF * Gk[a]

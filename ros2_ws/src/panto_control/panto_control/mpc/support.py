@@ -89,6 +89,27 @@ class SupportPredictor:
             sd[missing] = sd_model.ravel()[missing]
         return s.reshape(n, 3), sd.reshape(n, 3)
 
+    def values(self, times):
+        """s, s_dot [m, m/s] at arbitrary ``times`` (n,): the samples, else the model."""
+        times = np.asarray(times, dtype=float)
+        if self.mode == 'preview':
+            k = np.round(times / self.dt).astype(np.int64)
+            on_grid = np.abs(k * self.dt - times) <= _GRID_TOL * np.maximum(self.dt,
+                                                                            np.abs(times))
+            if on_grid.all() and all(int(j) in self.samples for j in k):   # node samples
+                s = np.array([self.samples[int(j)][0][0] for j in k])
+                sd = np.array([self.samples[int(j)][1][0] for j in k])
+                return s, sd
+            s, sd = self._from_samples(times)
+        else:
+            s = sd = np.full(times.shape, np.nan)
+        missing = np.isnan(s)
+        if missing.any():
+            s_model, sd_model, _ = support_motion(self.params, times[missing])
+            s, sd = s.copy(), sd.copy()
+            s[missing], sd[missing] = s_model, sd_model
+        return s, sd
+
     def _from_samples(self, times):
         """Preview values at ``times`` (NaN where no samples bracket the time)."""
         s = np.full(times.shape, np.nan)
