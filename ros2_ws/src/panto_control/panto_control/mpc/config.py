@@ -30,7 +30,8 @@ from dataclasses import dataclass, fields, replace
 
 from panto_sim.model.params import package_share
 
-from panto_control.ocp.problem import N_STATE, STATE_NAMES, FeedforwardConfig
+from panto_control.ocp.config import FeedforwardConfig
+from panto_control.ocp.cost import N_STATE, STATE_NAMES
 
 _PAPER = FeedforwardConfig()
 SUPPORT_MODES = ('preview', 'model')

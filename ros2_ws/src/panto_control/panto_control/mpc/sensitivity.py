@@ -2,10 +2,10 @@
 
 Same discrete model as the simulator (:func:`panto_sim.model.kernels.rk4_step`: classical
 RK4 on eq. 87 with u held over the step, then the coordinate-partitioning projection of
-Sect. 6.1) and the same exact step Jacobians as :func:`panto_sim.model.kernels.
-rk4_step_jacobian` (implicit differentiation of the KKT system of eq. 50, chained through
-the RK4 stages and the projection). Two things make it fast enough for a 50 Hz receding
-horizon (~5x the sweep of the offline optimizer):
+Sect. 6.1) and the same exact step Jacobians as the optimizer's
+:func:`panto_control.ocp.sensitivities.simulate_sensitivities` (implicit differentiation
+of the KKT system of eq. 50, chained through the RK4 stages and the projection). Two
+things make it fast enough for a 50 Hz receding horizon:
 
 * the 6x6 KKT system K = [[M, A^T], [A, 0]] is solved by a Cholesky factor of M and the 2x2
   Schur complement A M^-1 A^T (the Udwadia-Kalaba structure, eqs. 51-56) instead of a
@@ -28,6 +28,8 @@ import numpy as np
 from panto_sim.model import _generated as gen
 from panto_sim.model import kernels
 
+from panto_control.ocp import sensitivities as ocp_sensitivities
+
 _jit = numba.njit(cache=True, fastmath=False, nogil=True)
 
 #: Index of the uplift force p1 in the kernel parameter vector.
@@ -35,11 +37,9 @@ P1_INDEX = gen.PARAM_NAMES.index('p1')
 
 _dynamics_terms = _jit(gen.dynamics_terms)
 _kkt_residual_jacobian = _jit(gen.kkt_residual_jacobian)
-_state_function = kernels.state_function
 _contact_force = kernels.contact_force
-_contact_force_gradient = kernels.contact_force_gradient
-_project = kernels.project
-_projection_jacobian = kernels.projection_jacobian
+_contact_force_gradient = ocp_sensitivities.contact_force_gradient
+_projection_jacobian = ocp_sensitivities.projection_jacobian
 
 
 # ---------------------------------------------------------------------------- KKT solve
@@ -108,7 +108,7 @@ def state_jacobian_lower(P, z, u, s, sd, Na, work):
     """Lower block of dn/d(z, u) of eq. (78): Na (4, 9) = [d q_ddot/dz | d q_ddot/du].
 
     The upper block is [0 I | 0] (n_1..4 = q_dot). Implicit differentiation of the KKT
-    system K w = [Q; b] of eq. (50), as :func:`panto_sim.model.kernels.
+    system K w = [Q; b] of eq. (50), as :func:`panto_control.ocp.sensitivities.
     state_function_jacobian`, with the structured solve. ``work`` is a :func:`workspace`.
     Returns False if M is not SPD.
     """
@@ -159,61 +159,58 @@ def _stage_chain(Na, Ya, Ka):
 @_jit
 def step_workspace():
     """Work arrays of :func:`step_and_jacobian` (allocated once per sweep)."""
-    return (np.empty((5, 8)), np.empty((4, 9)), np.zeros((8, 9)), np.empty((4, 8, 9)),
-            np.empty((8, 9)), np.empty((8, 8)), workspace())
+    return (np.empty((4, 8)), np.empty((4, 8)), np.empty((4, 9)), np.zeros((8, 9)),
+            np.empty((4, 8, 9)), np.empty((8, 9)), np.empty((8, 8)), workspace())
 
 
 @_jit
 def step_and_jacobian(P, z, u, s3, sd3, dt, dep, ind, projection, out, Jz, Ju, sw):
-    """One RK4 + projection step z -> out (as kernels.rk4_step) and its exact Jacobians.
+    """One RK4 + projection step z -> out and its exact Jacobians.
 
-    Jz (8, 8) = d out / dz, Ju (8,) = d out / du; ``sw`` is a :func:`step_workspace`.
-    The stage states and ``out`` are computed with the same operations as
-    :func:`panto_sim.model.kernels.rk4_step` (the same bits). Returns a status code.
+    The step is :func:`panto_sim.model.kernels.rk4_step_stages` (the simulator's step, the
+    same bits); the tangents follow its tableau (RK4_C, RK4_SAMPLE): with K_i =
+    dn/d(z,u)(y_i) dy_i/d(z,u) + [0 | B_c], dy_i/d(z,u) = [I | 0] + c_i dt K_{i-1} and
+    [Phi_z | Phi_u] = [I | 0] + dt/6 (K_0 + 2 K_1 + 2 K_2 + K_3), then the differentiated
+    projection. Jz (8, 8) = d out / dz, Ju (8,) = d out / du; ``sw`` is a
+    :func:`step_workspace`. Returns a status code.
     """
-    kst, Na, Ya, Kst, Phi, Pz, work = sw
-    zs = kst[4]
-    # stage i: y_i = z + c_i dt k_{i-1}, dy_i/d(z, u) = [I | 0] + c_i dt K_{i-1}
-    factors = (0.0, 0.5, 0.5, 1.0)
-    times = (0, 1, 1, 2)
+    Y, K, Na, Ya, Kst, Phi, Pz, work = sw
+    status = kernels.rk4_step_stages(P, z, u, s3, sd3, dt, dep, ind, projection, out, Y, K)
+    if status != kernels.STATUS_OK:
+        return status
     ok = True
     for st in range(4):
-        c = factors[st] * dt
+        c = kernels.RK4_C[st] * dt
+        j = kernels.RK4_SAMPLE[st]
         for i in range(8):
-            zs[i] = z[i] + c * kst[st - 1, i] if st > 0 else z[i]
-            for j in range(9):
-                Ya[i, j] = c * Kst[st - 1, i, j] if st > 0 else 0.0
+            for m in range(9):
+                Ya[i, m] = c * Kst[st - 1, i, m] if st > 0 else 0.0
             Ya[i, i] += 1.0
-        ok &= _state_function(P, zs, u, s3[times[st]], sd3[times[st]], kst[st])
-        ok &= state_jacobian_lower(P, zs, u, s3[times[st]], sd3[times[st]], Na, work)
+        ok &= state_jacobian_lower(P, Y[st], u, s3[j], sd3[j], Na, work)
         _stage_chain(Na, Ya, Kst[st])
-    for i in range(8):
-        out[i] = z[i] + dt / 6.0 * (kst[0, i] + 2.0 * kst[1, i] + 2.0 * kst[2, i] + kst[3, i])
-    if not ok or not kernels.finite(out):
+    if not ok:
         return kernels.STATUS_NONFINITE
+    w = kernels.RK4_WEIGHTS
     for i in range(8):                                      # [Phi_z | Phi_u]
-        for j in range(9):
-            Phi[i, j] = dt / 6.0 * (Kst[0, i, j] + 2.0 * Kst[1, i, j] + 2.0 * Kst[2, i, j]
-                                    + Kst[3, i, j])
+        for m in range(9):
+            Phi[i, m] = dt / 6.0 * (w[0] * Kst[0, i, m] + w[1] * Kst[1, i, m]
+                                    + w[2] * Kst[2, i, m] + w[3] * Kst[3, i, m])
         Phi[i, i] += 1.0
     if projection:
-        status = _project(P, out, dep, ind)
-        if status != kernels.STATUS_OK:
-            return status
         _projection_jacobian(P, out, dep, ind, Pz)
         for i in range(8):
-            for j in range(9):
+            for m in range(9):
                 acc = 0.0
-                for m in range(8):
-                    acc += Pz[i, m] * Phi[m, j]
-                if j < 8:
-                    Jz[i, j] = acc
+                for q in range(8):
+                    acc += Pz[i, q] * Phi[q, m]
+                if m < 8:
+                    Jz[i, m] = acc
                 else:
                     Ju[i] = acc
     else:
         for i in range(8):
-            for j in range(8):
-                Jz[i, j] = Phi[i, j]
+            for m in range(8):
+                Jz[i, m] = Phi[i, m]
             Ju[i] = Phi[i, 8]
     return kernels.STATUS_OK
 
