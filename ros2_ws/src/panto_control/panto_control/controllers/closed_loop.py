@@ -36,6 +36,7 @@ import numpy as np
 from panto_sim.hil.core import CommandGate
 from panto_sim.model.integrator import Integrator, support_stages
 from panto_sim.model.params import PantographParameters
+from panto_sim.model.uplift import UpliftActuator
 from panto_sim.report.stats import compare, force_stats
 
 from panto_control.controllers.pid import ContactForcePid
@@ -92,7 +93,7 @@ class ControllerType:
 
 BUILTIN_CONTROLLERS: dict = {}
 #: Controllers of other modules, imported on first use: name -> 'module:attribute'.
-EXTERNAL_CONTROLLERS: dict = {}
+EXTERNAL_CONTROLLERS: dict = {'mpc': 'panto_control.controllers.mpc:CONTROLLER'}
 
 
 def _register(kind: ControllerType) -> ControllerType:
@@ -248,14 +249,17 @@ def control_every(dt: float, control_dt: float) -> int:
 
 def run_closed_loop(plant: PantographParameters, controller, *, dt: float, duration: float,
                     control_dt: float | None = None, u_max: float = DEFAULT_U_MAX,
-                    noise_std: float = 0.0, delay_steps: int = 0, seed: int = 0
-                    ) -> ClosedLoopRun:
+                    noise_std: float = 0.0, delay_steps: int = 0, seed: int = 0,
+                    uplift=None) -> ClosedLoopRun:
     """Integrate ``plant`` for ``duration`` [s] at ``dt`` [s] with ``controller`` in the loop.
 
     ``noise_std`` [N]: standard deviation of the Gaussian noise on the measured force (drawn
     from ``numpy.random.default_rng(seed)``); ``delay_steps``: the command computed at step
-    j acts from step j + delay_steps (u = 0 before). Raises SimulationError on a numerical
-    failure, ValueError on a bad grid.
+    j acts from step j + delay_steps (u = 0 before). A controller may return an object with
+    ``u`` and ``uplift`` (e.g. :class:`panto_control.mpc.controller.Command`): the uplift
+    command drives the plant's pneumatic uplift (:class:`panto_sim.model.uplift.
+    UpliftActuator`, parameters ``uplift``, default its defaults), as the simulator does.
+    Raises SimulationError on a numerical failure, ValueError on a bad grid.
     """
     control_dt = dt if control_dt is None else control_dt
     every = control_every(dt, control_dt)
@@ -268,18 +272,22 @@ def run_closed_loop(plant: PantographParameters, controller, *, dt: float, durat
     F = np.empty(steps + 1)
     held = np.zeros(steps)                      # the gated command of each step
     command = 0.0
+    actuator = UpliftActuator(plant.p1, dt, uplift)
     z = integ.z0.copy()
     for k in range(steps):
         force = integ.contact_force(z, s_stage[k, 0], sd_stage[k, 0])
         Z[k], F[k] = z, force
+        uplift_command = None
         if k % every == 0:
             measured = force + noise_std * rng.standard_normal() if rng else force
-            value, _ = gate.filter(float(controller.command(k, k * dt, measured, z.copy())))
+            out = controller.command(k, k * dt, measured, z.copy())
+            uplift_command = getattr(out, 'uplift', None)
+            value, _ = gate.filter(float(getattr(out, 'u', out)))
             if value is not None:
                 command = value
         held[k] = command
         u = held[k - delay_steps] if k >= delay_steps else 0.0
-        z = integ.step(z, u, s_stage[k], sd_stage[k], k)
+        z = integ.step(z, u, s_stage[k], sd_stage[k], k, p1=actuator.step(uplift_command))
     Z[steps] = z
     F[steps] = integ.contact_force(z, s_stage[-1, 2], sd_stage[-1, 2])
     applied = np.concatenate([np.zeros(min(delay_steps, steps)), held])[:steps]

@@ -77,6 +77,7 @@ class MpcConfig:
     substeps: int = 5
     length: float = 0.5
     lead_steps: int = 1
+    state_gain: float = 0.1
     # cost, eqs. (89)-(92)
     Q_z: tuple = _PAPER.Q_z
     Q_u: float = _PAPER.Q_u
@@ -117,6 +118,9 @@ class MpcConfig:
             if name != 'z_ref' and min(getattr(self, name)) < 0.0:
                 raise MpcConfigError(f'{name}: weights must be >= 0')
         set_(self, 'substeps', _integer('substeps', self.substeps, 1))
+        set_(self, 'state_gain', _number('state_gain', self.state_gain, 0.0, strict=True))
+        if self.state_gain > 1.0:
+            raise MpcConfigError(f'state_gain = {self.state_gain:g}: must be in (0, 1]')
         set_(self, 'lead_steps', _integer('lead_steps', self.lead_steps, 1))
         set_(self, 'max_iter', _integer('max_iter', self.max_iter, 1))
         intervals = round(self.length / self.control_dt)
@@ -151,7 +155,7 @@ class MpcConfig:
 #: YAML section -> {key in the file: MpcConfig field}.
 SECTIONS = {
     'horizon': {'control_dt': 'control_dt', 'substeps': 'substeps', 'length': 'length',
-                'lead_steps': 'lead_steps'},
+                'lead_steps': 'lead_steps', 'state_gain': 'state_gain'},
     'cost': {name: name for name in ('Q_z', 'Q_u', 'Q_F', 'Q_T', 'Q_T_horizon', 'z_ref',
                                      'u_ref', 'F_ref')},
     'solver': {'max_iter': 'max_iter', 'tol': 'tol', 'u_max': 'u_max',

@@ -29,7 +29,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from panto_sim.model.integrator import Integrator, initial_state, choose_partition
+from panto_sim.model import kernels
+from panto_sim.model.integrator import Integrator, choose_partition, initial_state
 
 from panto_control.mpc.config import MpcConfig
 from panto_control.mpc.horizon import HorizonProblem
@@ -125,6 +126,7 @@ class MpcController:
         self.warm = np.zeros(self.config.intervals)
         self.plan = self.warm.copy()
         self.plan_start = 0
+        self.estimate = None              # (boundary step, the state used there)
         self.stats = MpcStats()
         self.support.samples.clear()
         self.offset_free.reset()
@@ -152,13 +154,32 @@ class MpcController:
 
     # ------------------------------------------------------------------ the solve
     def boundary_state(self, b: int) -> np.ndarray:
-        """z_b predicted by the model from z_{b-L} (or the file's initial state)."""
+        """The state the horizon of boundary b starts from.
+
+        z_b predicted by the model from the measured z_{b-L} (or, before any measurement,
+        from the file's initial state); with ``state_gain`` g < 1 blended with the model's
+        own prediction from the previous boundary's state, z_b = z_model + g (z_meas -
+        z_model), projected onto the constraints (a low-gain state observer: less feedback
+        bandwidth, more robustness to unmodelled delays).
+        """
         start = b - self.config.lead_steps
         if start >= 0 and start in self.states:
-            z = self.states[start]
+            z = self._predict(self.states[start], start, b)
         else:
-            start, z = 0, self.z_initial
-        for k in range(start, b):
+            z = self._predict(self.z_initial, 0, b)
+        gain = self.config.state_gain
+        if gain < 1.0 and self.estimate is not None:
+            previous, z_prev = self.estimate
+            z_model = self._predict(z_prev, previous, b)
+            if not np.array_equal(z, z_model):         # (the exact model: equal, kept)
+                z = z_model + gain * (z - z_model)
+                kernels.project(self.predictor.P, z, *choose_partition(z[:4]))
+        self.estimate = (b, z)
+        return z
+
+    def _predict(self, z, start: int, stop: int) -> np.ndarray:
+        """The model's state at plant step ``stop`` from z at ``start`` under the commands."""
+        for k in range(start, stop):
             u, p1 = self.commands.get(k, (0.0, None))
             s3, sd3 = self.support.plant_stages(k)
             t = k * self.plant_dt
@@ -203,7 +224,7 @@ class MpcController:
 
     def _forget(self, k: int):
         history = self.config.feature_delay / self.plant_dt
-        keep = k - self.config.lead_steps - self.n_p - int(math.ceil(history)) - 2
+        keep = k - self.config.lead_steps - 2 * self.n_p - int(math.ceil(history)) - 2
         for store in (self.states, self.commands):
             for old in [j for j in store if j < keep]:
                 del store[old]
