@@ -35,15 +35,18 @@ setup(
         'console_scripts': [
             'feedforward = panto_control.nodes.feedforward:main',
             'contact_force_pid = panto_control.nodes.contact_force_pid:main',
+            'mpc = panto_control.nodes.mpc:main',
         ],
         'panto.commands': [f'{name} = panto_control.cli.{name}' for name in (
-            'study', 'optimize', 'compare', 'sweep')],
+            'study', 'optimize', 'compare', 'sweep', 'robustness')],
         # the controllers `panto run --controller` and hil.launch.py can start
         'panto.controllers': [
             'feedforward = panto_control.controllers.registry:FEEDFORWARD',
-            'pid = panto_control.controllers.registry:PID'],
+            'pid = panto_control.controllers.registry:PID',
+            'mpc = panto_control.controllers.registry:MPC'],
         'panto.node_settings': [
             'feedforward = panto_control.nodes.feedforward:SETTING_NAMES',
-            'contact_force_pid = panto_control.nodes.contact_force_pid:PID_PARAMETERS'],
+            'contact_force_pid = panto_control.nodes.contact_force_pid:PID_PARAMETERS',
+            'mpc = panto_control.nodes.mpc:SETTING_NAMES'],
     },
 )

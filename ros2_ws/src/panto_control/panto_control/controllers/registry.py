@@ -1,5 +1,8 @@
 """The controllers ``panto run --controller NAME`` and ``hil.launch.py`` can start.
 
+``mpc`` is marked clock_driven so that the node graph gives it the catenary's ``lookahead``
+(its support preview must be exactly what the catenary publishes ahead).
+
 Each is a :class:`panto_sim.hil.graph.ControllerSpec`, registered in the entry-point group
 ``panto.controllers`` of this package's setup.py (the node graph of panto_sim finds them
 there).
@@ -36,3 +39,13 @@ FEEDFORWARD = ControllerSpec(
     attachment=feedforward_path, check=_check_feedforward)
 
 PID = ControllerSpec(name='pid', package='panto_control', executable='contact_force_pid')
+
+
+def _mpc_parameters(cfg) -> dict:
+    """The mpc node's parameters for a run: its model file when the run names one."""
+    model = getattr(cfg, 'model_params_file', None)
+    return {'model_params': os.path.abspath(model)} if model else {}
+
+
+MPC = ControllerSpec(name='mpc', package='panto_control', executable='mpc', clock_driven=True,
+                     parameters=_mpc_parameters)

@@ -1,24 +1,30 @@
-"""The receding-horizon controller as a per-step controller object (ROS-free).
+"""The receding-horizon controller as a controller object (ROS-free).
 
 Timing (the lockstep protocol of the simulator): at plant step k the simulator publishes
-F_k, waits for the command of step k, then publishes the state z_k. So when the command of
-a control boundary b (a multiple of n_p = control_dt / plant_dt) is due, the newest state
-is z_{b-1}. The controller uses z_{b-L} (L = ``lead_steps`` >= 1, the compute budget in
-plant steps), predicts z_b with its own model from its own commands u_{b-L}..u_{b-1}, the
-support preview and its uplift model, and solves the horizon problem from there; the
-first interval's u is the command of the plant steps b .. b + n_p - 1. At b = 0 (no state
-published yet) the initial state of its own parameter file is used.
+F_k, waits for the command of step k, then publishes the state z_k. So the newest state
+when step k is commanded is z_{k-1}. Per plant step k the controller *observes* F_k and
+z_{k-1} (:meth:`MpcController.observe`: disturbance estimates, uplift integral). It *plans*
+the control interval that starts at boundary b (a multiple of n_p = control_dt / plant_dt)
+right after observing step b - L + 1 (L = ``lead_steps`` >= 1: the compute budget in plant
+steps), from z_{b-L}, which the model predicts forward to z_b with the controller's own
+commands u_{b-L}..u_{b-1}, the support preview and its uplift model
+(:meth:`MpcController.plan`). A plan fixes the commands of the steps b .. b + n_p - 1: u of
+the first interval and the uplift command (the slow loop is updated once per interval). At
+b = 0 (no state published yet) the initial state of its own parameter file is used.
+:meth:`MpcController.command` is the per-step form (observe, plan when due, the command of
+the step) used by the offline closed loop; the node calls the same methods in the same
+order, so both compute the same numbers.
 
-Per boundary: warm start = the previous solution shifted by one interval (last value
+Per plan: warm start = the previous solution shifted by one interval (last value
 repeated); :class:`panto_control.mpc.solver.GaussNewtonSolver` (one Gauss-Newton step by
 default: the real-time iteration); the horizon is cut at the end of the run when the run
 length is known (there Q_T applies: the last solves are the tail of the offline problem).
 
 Deadline policy: with ``deadline`` > 0, a solve that takes longer (wall time, measured by
-the injected ``clock``) is an overrun: the shifted previous plan is applied for that
-interval (what a realtime loop has on time) and the late solution only seeds the next warm
-start. The node additionally publishes the shifted plan before solving in realtime mode,
-so the simulator holds it if the new commands come too late.
+the injected ``clock``) is an overrun: the shifted previous plan is used for that interval
+(:meth:`MpcController.fallback`, what a realtime loop has on time) and the late solution
+only seeds the next warm start. In realtime runs the node publishes the fallback before it
+solves, so the simulator holds the shifted plan if the new commands come too late.
 """
 
 from __future__ import annotations
@@ -122,13 +128,11 @@ class MpcController:
         dep, ind = choose_partition(self.params.q0)
         self.z_initial = initial_state(self.params, dep, ind)
         self.states = {}                  # step -> measured state
-        self.commands = {}                # step -> (u, p1 of the uplift model)
+        self.commands = {}                # step -> (u, p1 of the uplift model, uplift)
         self.warm = np.zeros(self.config.intervals)
-        self.plan = self.warm.copy()
-        self.plan_start = 0
         self.estimate = None              # (boundary step, the state used there)
         self.stats = MpcStats()
-        self.support.samples.clear()
+        self.support.clear()
         self.offset_free.reset()
 
     # ------------------------------------------------------------------ inputs
@@ -136,20 +140,45 @@ class MpcController:
         """A support preview sample (``/catenary/support`` of plant step ``step``)."""
         self.support.put(step, s3, sd3)
 
-    def command(self, meas: Measurement) -> Command:
-        """The command of plant step ``meas.step``."""
+    def observe(self, meas: Measurement) -> None:
+        """The data of plant step k (F_k, z_{k-1} and its F): estimates, uplift integral."""
         k = meas.step
         if meas.state is not None:
             self.states[k - 1] = np.asarray(meas.state, dtype=float)
             self.offset_free.observe_state(k - 1, self.states, self.commands, self.support,
                                            meas.state_force)
         self.offset_free.observe_force(k, meas.force)
-        uplift = self.offset_free.decide(k)
-        if k % self.n_p == 0:
-            self._replan(k)
-        u = float(self.plan[(k - self.plan_start) // self.n_p])
-        self.commands[k] = (u, self.offset_free.advance())
         self._forget(k)
+
+    def boundary_after(self, k: int) -> int | None:
+        """The boundary to plan once step k is observed (k + L - 1 on the grid), or None."""
+        b = k + self.config.lead_steps - 1
+        if b % self.n_p or (self.steps is not None and b >= self.steps) or b in self.commands:
+            return None
+        return b
+
+    def advance(self, meas: Measurement) -> list:
+        """Observe plant step k, plan when due; the newly fixed [(step, Command), ...].
+
+        The one sequence of calls both the offline loop and the node make.
+        """
+        k = meas.step
+        self.observe(meas)
+        boundaries = []
+        b = self.boundary_after(k)
+        if b is not None:
+            boundaries.append(b)
+        if k not in self.commands and k - k % self.n_p not in boundaries:
+            boundaries.insert(0, k - k % self.n_p)     # before the first plan (L > 1)
+        fixed = []
+        for b in boundaries:
+            fixed.extend(zip(range(b, self._interval_end(b)), self.plan(b)))
+        return fixed
+
+    def command(self, meas: Measurement) -> Command:
+        """Per-step form (the offline closed loop): the Command of plant step k."""
+        self.advance(meas)
+        u, _, uplift = self.commands[meas.step]
         return Command(u=u, uplift=uplift)
 
     # ------------------------------------------------------------------ the solve
@@ -180,7 +209,7 @@ class MpcController:
     def _predict(self, z, start: int, stop: int) -> np.ndarray:
         """The model's state at plant step ``stop`` from z at ``start`` under the commands."""
         for k in range(start, stop):
-            u, p1 = self.commands.get(k, (0.0, None))
+            u, p1, _ = self.commands.get(k, (0.0, None, None))
             s3, sd3 = self.support.plant_stages(k)
             t = k * self.plant_dt
             z = self.predictor.step(z, self.offset_free.model_u(u, t), s3, sd3, k,
@@ -196,17 +225,16 @@ class MpcController:
         left = int(round(left))
         return (left, True) if left <= n else (n, False)
 
-    def _replan(self, b: int):
+    def plan(self, b: int) -> list:
+        """Solve the horizon of boundary b; the Commands of the steps b .. b + n_p - 1."""
         z0 = self.boundary_state(b)
+        uplift = self.offset_free.decide(b)
         n, terminal = self._horizon_steps(b)
         t_b = b * self.plant_dt
         s, sd = self.support.stages(t_b, self.config.model_dt, n)
         p1, u_offset, F_offset = self.offset_free.horizon_inputs(t_b, n, self.config.model_dt)
         self.problem.set_horizon(z0, s, sd, p1, u_offset, F_offset, terminal=terminal)
-        m = self.problem.intervals
-        shifted = np.append(self.warm[1:], self.warm[-1])[:m]
-        if shifted.shape[0] < m:
-            shifted = np.pad(shifted, (0, m - shifted.shape[0]), mode='edge')
+        shifted = self._shifted(self.problem.intervals)
         start = self.clock()
         result = self.solver.solve(shifted)
         elapsed = self.clock() - start
@@ -217,10 +245,39 @@ class MpcController:
         self.warm = result.u
         if self.config.deadline > 0.0 and elapsed > self.config.deadline:
             st.overruns += 1
-            self.plan = shifted              # the shifted previous plan, on time
+            u = float(shifted[0])            # the shifted previous plan, on time
         else:
-            self.plan = result.u
-        self.plan_start = b
+            u = float(result.u[0])
+        return self._commit(b, u, uplift)
+
+    def fallback(self, b: int) -> list:
+        """The Commands of boundary b from the shifted previous plan (no solve, no state).
+
+        What the node publishes before solving in realtime runs; the uplift command is the
+        one of the previous interval.
+        """
+        u = float(self._shifted(1)[0])
+        return [Command(u=u, uplift=self.offset_free.target)
+                for _ in range(b, self._interval_end(b))]
+
+    def _shifted(self, m: int) -> np.ndarray:
+        """The previous solution shifted by one interval (last value repeated), length m."""
+        shifted = np.append(self.warm[1:], self.warm[-1])[:m]
+        if shifted.shape[0] < m:
+            shifted = np.pad(shifted, (0, m - shifted.shape[0]), mode='edge')
+        return shifted
+
+    def _interval_end(self, b: int) -> int:
+        end = b + self.n_p
+        return end if self.steps is None else min(end, self.steps)
+
+    def _commit(self, b: int, u: float, uplift) -> list:
+        """Fix the commands of the interval from b; advance the uplift model over it."""
+        out = []
+        for k in range(b, self._interval_end(b)):
+            self.commands[k] = (u, self.offset_free.advance(), uplift)
+            out.append(Command(u=u, uplift=uplift))
+        return out
 
     def _forget(self, k: int):
         history = self.config.feature_delay / self.plant_dt
@@ -228,4 +285,3 @@ class MpcController:
         for store in (self.states, self.commands):
             for old in [j for j in store if j < keep]:
                 del store[old]
-        self.support.forget_before(keep)

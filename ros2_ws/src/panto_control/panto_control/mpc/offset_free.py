@@ -131,7 +131,7 @@ class OffsetFree:
             self.force.update(t_j, [force - model_force])
         if j - 1 not in states or j - 1 not in commands:
             return
-        u, p1_step = commands[j - 1]
+        u, p1_step, _ = commands[j - 1]
         t = t_j - self.dt
         s3, sd3 = support.plant_stages(j - 1)
         (d_p,), (d_u,) = self.disturbance(t)
@@ -172,7 +172,7 @@ class OffsetFree:
             / self.g_p - d_p
 
     def decide(self, k) -> float | None:
-        """The uplift command of plant step k [N] (None when the loop is disabled)."""
+        """The uplift command of the interval from plant step k [N] (None: loop disabled)."""
         if not self.enabled:
             self.target = None
             return None

@@ -1,0 +1,191 @@
+"""``panto_control mpc``: the receding-horizon contact-force controller as a node.
+
+What it receives (and nothing else of the plant):
+
+* ``/pantograph/state`` (the full measured state z_k and its F_k, published after the
+  command of step k), ``/contact_force`` (F_k, before the command of step k);
+* ``/catenary/support``: the support samples the catenary publishes ``lookahead`` steps
+  ahead of the clock, the known line geometry ahead (the MPC uses those up to step
+  k + ``lookahead`` when it commands step k, and eq. (1) of its own model beyond);
+* its own model: ``model_params`` (default the reference pantograph.yaml) and the settings
+  ``config_file`` (default panto_control/config/mpc.yaml), overridden by the parameters
+  below. Of the run it reads only the grid, ``dt`` and ``duration``.
+
+It publishes ``/pantograph/command`` for every simulator step, stamped with the step's
+time (the lockstep protocol): the u of the control interval and the uplift command
+(``ActuatorCommand.uplift``). The logic is :class:`panto_control.mpc.controller.
+MpcController`, called in the same order as the offline closed loop
+(:mod:`panto_control.controllers.mpc`): per step k, once F_k, z_{k-1} and the preview up to
+k + lookahead are in, ``advance(k)``; the commands it fixes are published at once. With
+``realtime_fallback`` the shifted previous plan is published before each solve (the
+simulator keeps the newest command of a step, so a late solve leaves the fallback).
+"""
+
+from __future__ import annotations
+
+import sys
+
+import numpy as np
+from rclpy.node import Node
+
+from panto_msgs.msg import ActuatorCommand, CatenaryState, ContactForce, PantographState
+from panto_sim.hil.core import stamp_of_step, step_of_stamp
+from panto_sim.hil.plant import taylor_stages
+from panto_sim.model.params import PantographParameters, load_parameters
+from panto_sim.ros.node_main import run_node
+from panto_sim.ros.parameters import check_unknown, declare, declare_model_parameters
+from panto_sim.ros.qos import (COMMAND_TOPIC, CONTACT_FORCE_TOPIC, STATE_TOPIC, STREAM_QOS,
+                               SUPPORT_TOPIC)
+
+from panto_control.mpc.config import SUPPORT_MODES, load_config
+from panto_control.mpc.controller import Measurement, MpcController
+
+#: The node's settings (besides the run grid dt and duration).
+SETTING_NAMES = ('config_file', 'model_params', 'control_dt', 'horizon', 'substeps',
+                 'lead_steps', 'state_gain', 'max_iter', 'deadline', 'support_mode',
+                 'uplift_enabled', 'lookahead', 'realtime_fallback')
+STATE_FIELDS = ('theta1', 'theta2', 'theta3', 'x', 'theta1_dot', 'theta2_dot',
+                'theta3_dot', 'x_dot')
+
+
+def stamp_ns(header) -> int:
+    return header.stamp.sec * 1_000_000_000 + header.stamp.nanosec
+
+
+class MpcNode(Node):
+    """Commands every simulator step from the receding-horizon solution."""
+
+    def __init__(self):
+        super().__init__('mpc')
+        grid = PantographParameters().replace(**declare_model_parameters(self, ('dt',
+                                                                                'duration')))
+        config_file = declare(self, 'config_file', '', 'MPC settings YAML (default: the '
+                              'shipped panto_control/config/mpc.yaml)', read_only=True)
+        base = load_config(config_file or None)                     # MpcConfigError
+        model_file = declare(self, 'model_params', '', 'the controller\'s model parameter '
+                             'file (default: the reference pantograph.yaml; never the '
+                             'plant\'s)', read_only=True)
+        config = base.replace(
+            control_dt=declare(self, 'control_dt', base.control_dt, 'u piecewise constant '
+                               'over it [s]', read_only=True, float_range=(1e-6, 10.0)),
+            length=declare(self, 'horizon', base.length, 'prediction horizon [s]',
+                           read_only=True, float_range=(1e-6, 100.0)),
+            substeps=declare(self, 'substeps', base.substeps, 'model steps per control '
+                             'interval [-]', read_only=True, int_range=(1, 1000)),
+            lead_steps=declare(self, 'lead_steps', base.lead_steps, 'plant steps between '
+                               'the measured state and its boundary [-]', read_only=True,
+                               int_range=(1, 100000)),
+            state_gain=declare(self, 'state_gain', base.state_gain, 'weight of the '
+                               'measured state against the model prediction [-]',
+                               read_only=True, float_range=(1e-9, 1.0)),
+            max_iter=declare(self, 'max_iter', base.max_iter, 'Gauss-Newton iterations per '
+                             'sample (1 = real-time iteration) [-]', read_only=True,
+                             int_range=(1, 1000)),
+            deadline=declare(self, 'deadline', base.deadline, 'wall-time budget of a solve, '
+                             '0 = none [s]', read_only=True, float_range=(0.0, 10.0)),
+            support_mode=declare(self, 'support_mode', base.support_mode, 'support '
+                                 'prediction', read_only=True, choices=SUPPORT_MODES),
+            uplift_enabled=declare(self, 'uplift_enabled', base.uplift_enabled, 'command the '
+                                   'pneumatic uplift (offset-free mean force)',
+                                   read_only=True))
+        self.lookahead = declare(self, 'lookahead', 10, 'support preview used [plant '
+                                 'steps]: the catenary\'s lookahead', read_only=True,
+                                 int_range=(0, 100000))
+        self.realtime_fallback = declare(self, 'realtime_fallback', False, 'publish the '
+                                         'shifted previous plan before each solve',
+                                         read_only=True)
+        check_unknown(self, SETTING_NAMES)
+        model = load_parameters(model_file or None)                 # ParameterError
+        self.dt, self.steps = grid.dt, grid.steps
+        self.mpc = MpcController(model, config, self.dt, steps=self.steps)
+        self._warm_up()
+        self.forces, self.states, self.support = {}, {}, {}
+        self.next_step = 0          # the next step to advance
+        self.delivered = -1         # support samples handed to the controller up to here
+        self.published = 0
+        self.pub = self.create_publisher(ActuatorCommand, COMMAND_TOPIC, STREAM_QOS)
+        self.create_subscription(ContactForce, CONTACT_FORCE_TOPIC, self._on_force,
+                                 STREAM_QOS)
+        self.create_subscription(PantographState, STATE_TOPIC, self._on_state, STREAM_QOS)
+        self.create_subscription(CatenaryState, SUPPORT_TOPIC, self._on_support, STREAM_QOS)
+        self.get_logger().info(
+            f'mpc: model {model.digest()}, control_dt {config.control_dt:g} s, horizon '
+            f'{config.length:g} s ({config.intervals} intervals x {config.substeps} steps), '
+            f'preview {self.lookahead} steps, uplift '
+            f'{"on" if config.uplift_enabled else "off"}')
+
+    def _warm_up(self):
+        """Compile and run the kernels once (numba), then forget that run."""
+        self.mpc.command(Measurement(step=0, force=self.mpc.config.F_ref))
+        self.mpc.reset()
+
+    # ------------------------------------------------------------------ inputs
+    def _on_force(self, msg: ContactForce):
+        self.forces[step_of_stamp(stamp_ns(msg.header), self.dt)] = msg.force
+        self._advance()
+
+    def _on_state(self, msg: PantographState):
+        z = np.array([getattr(msg, name) for name in STATE_FIELDS])
+        self.states[step_of_stamp(stamp_ns(msg.header), self.dt)] = (z, msg.contact_force)
+        self._advance()
+
+    def _on_support(self, msg: CatenaryState):
+        step = step_of_stamp(stamp_ns(msg.header), self.dt)
+        if msg.step_dt > 0 and abs(msg.step_dt - self.dt) <= 1e-9 * self.dt:
+            s3 = np.array([msg.s, msg.s_half, msg.s_end])
+            sd3 = np.array([msg.s_dot, msg.s_dot_half, msg.s_dot_end])
+        else:
+            s3, sd3 = taylor_stages(msg.s, msg.s_dot, msg.s_ddot, self.dt)
+        self.support[step] = (s3, sd3)
+        self._advance()
+
+    # ------------------------------------------------------------------ the steps
+    def _ready(self, k: int) -> bool:
+        preview = min(k + self.lookahead, self.steps - 1)
+        return k in self.forces and (k == 0 or k - 1 in self.states) and \
+            all(j in self.support for j in range(self.delivered + 1, preview + 1))
+
+    def _advance(self):
+        while self.next_step < self.steps and self._ready(self.next_step):
+            k = self.next_step
+            for j in range(self.delivered + 1, min(k + self.lookahead, self.steps - 1) + 1):
+                self.mpc.support_sample(j, *self.support.pop(j))
+                self.delivered = j
+            state, state_force = self.states.pop(k - 1, (None, float('nan')))
+            meas = Measurement(step=k, force=self.forces.pop(k), state=state,
+                               state_force=state_force)
+            if self.realtime_fallback:
+                b = self.mpc.boundary_after(k)
+                if b is not None:
+                    self._publish(zip(range(b, b + len(self.mpc.fallback(b))),
+                                      self.mpc.fallback(b)))
+            self._publish(self.mpc.advance(meas))
+            self.next_step = k + 1
+
+    def _publish(self, fixed):
+        for k, command in fixed:
+            msg = ActuatorCommand()
+            msg.header.stamp.sec, msg.header.stamp.nanosec = stamp_of_step(k, self.dt)
+            msg.step = k
+            msg.force = command.u
+            msg.uplift = 0.0 if command.uplift is None else float(command.uplift)
+            self.pub.publish(msg)
+            self.published += 1
+
+
+def _summary(node) -> str:
+    times = np.array(node.mpc.stats.solve_time) * 1e3
+    if times.size == 0:
+        return '[mpc] no solve'
+    return (f'[mpc] published {node.published} commands; {times.size} solves, median '
+            f'{np.median(times):.2f} ms, p99 {np.percentile(times, 99):.2f} ms, max '
+            f'{times.max():.2f} ms; deadline overruns {node.mpc.stats.overruns}')
+
+
+def main(args=None):
+    run_node(MpcNode, 'mpc', args=args,
+             on_exit=lambda node: print(_summary(node), file=sys.stderr))
+
+
+if __name__ == '__main__':
+    main()
