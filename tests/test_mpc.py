@@ -1,0 +1,284 @@
+"""The receding-horizon controller (panto_control.mpc) and the pneumatic uplift input.
+
+Truths used: the optimizer's own sensitivities (a general LU of the KKT system, another
+code path), central finite differences of the horizon cost, the KKT conditions of the box
+QP, eq. (1) and exact Hermite interpolation, the analytic solution of the first-order lag,
+the adjoint-CG optimum of the offline problem, the plant's own static equilibrium.
+"""
+
+import math
+import os
+
+import numpy as np
+import pytest
+import yaml
+
+from panto_sim.model import kernels
+from panto_sim.model.integrator import Integrator, support_stages
+from panto_sim.model.params import load_parameters
+from panto_sim.model.uplift import UpliftActuator, UpliftParameters
+
+from panto_control.controllers.closed_loop import (ControllerContext, build_controller,
+                                                   run_closed_loop)
+from panto_control.mpc import sensitivity
+from panto_control.mpc.config import MpcConfig, MpcConfigError, load_config
+from panto_control.mpc.controller import Measurement, MpcController
+from panto_control.mpc.horizon import HorizonProblem
+from panto_control.mpc.solver import GaussNewtonSolver, box_qp
+from panto_control.mpc.support import SupportPredictor
+from panto_control.ocp import sensitivities as ocp_sensitivities
+
+REF = load_parameters()
+
+
+def write_config(tmp_path, **sections):
+    path = os.path.join(tmp_path, 'mpc.yaml')
+    with open(path, 'w', encoding='utf-8') as stream:
+        yaml.safe_dump(sections, stream)
+    return path
+
+
+def closed_loop(plant, model, dt, duration, config_file, lookahead=400, **options):
+    steps = int(round(duration / dt))
+    context = ControllerContext(dt=dt, control_dt=dt, duration=duration, steps=steps,
+                                model=model, support=support_stages(plant, dt, steps))
+    controller = build_controller('mpc', context, {'config': config_file,
+                                                   'lookahead': lookahead})
+    return run_closed_loop(plant, controller, dt=dt, duration=duration, **options), controller
+
+
+# ------------------------------------------------------------------------ sensitivities
+@pytest.mark.unit
+def test_step_jacobians_equal_the_optimizers_lu_formulation():
+    dt, n_sub, m = 0.004, 5, 6
+    n = n_sub * m
+    integ = Integrator(REF, dt=dt)
+    s, sd = support_stages(REF, dt, n)
+    u = np.random.default_rng(1).normal(0.0, 150.0, m)
+    Z, F, dF = np.empty((n + 1, 8)), np.empty(n + 1), np.empty((n + 1, 8))
+    Jz, Ju = np.empty((n, 8, 8)), np.empty((n, 8))
+    sensitivity.horizon_sweep(integ.P, integ.z0, u, np.zeros(n), np.full(n, REF.p1), n_sub,
+                              s, sd, dt, integ.dep, integ.ind, True, True, Z, F, dF, Jz, Ju)
+    Z2, F2, dF2 = np.empty_like(Z), np.empty_like(F), np.empty_like(dF)
+    Jz2, Ju2 = np.empty_like(Jz), np.empty_like(Ju)
+    ocp_sensitivities.simulate_sensitivities(integ.P, integ.z0, np.repeat(u, n_sub), s, sd, dt,
+                                             integ.dep, integ.ind, True, Z2, F2, dF2, Jz2, Ju2)
+    assert np.array_equal(Z, Z2) and np.array_equal(F, F2)      # the simulator's step
+    assert np.abs(Jz - Jz2).max() <= 1e-11 * np.abs(Jz2).max()
+    assert np.abs(Ju - Ju2).max() <= 1e-11 * np.abs(Ju2).max()
+
+
+def small_problem(config=None, n_steps=None):
+    config = config or MpcConfig(length=0.1, uplift_enabled=False)
+    problem = HorizonProblem(REF, config)
+    n = n_steps or config.intervals * config.substeps
+    s, sd = support_stages(REF, config.model_dt, n)
+    integ = Integrator(REF, dt=config.model_dt)
+    problem.set_horizon(integ.z0, s, sd, np.full(n, REF.p1 + 15.0),
+                        u_offset=np.linspace(-5.0, 5.0, n),
+                        F_offset=np.linspace(0.0, 2.0, n + 1), terminal=True)
+    return problem
+
+
+@pytest.mark.unit
+def test_gauss_newton_gradient_equals_central_differences_of_the_cost():
+    problem = small_problem(n_steps=23)                    # a cut last interval
+    u = np.array([120.0, -80.0, 40.0, 10.0, -30.0])
+    J, H, g = problem.linearize(u, with_z0=True)
+    assert math.isclose(J, problem.cost(u), rel_tol=1e-14)
+    for j in range(problem.intervals):
+        e = np.zeros_like(u)
+        e[j] = 1e-3
+        fd = (problem.cost(u + e) - problem.cost(u - e)) / 2e-3
+        assert abs(g[j] - fd) <= 1e-6 * abs(fd) + 1e-9
+    assert np.allclose(H, H.T) and np.linalg.eigvalsh(H[:5, :5]).min() > 0
+
+
+@pytest.mark.unit
+def test_box_qp_satisfies_the_kkt_conditions():
+    rng = np.random.default_rng(7)
+    for _ in range(20):
+        A = rng.normal(size=(12, 12))
+        H = A @ A.T + 0.1 * np.eye(12)
+        g = rng.normal(size=12) * 10
+        lo, hi = -np.abs(rng.normal(size=12)), np.abs(rng.normal(size=12))
+        x = box_qp(H, g, lo, hi)
+        grad = H @ x + g
+        assert np.all(x >= lo - 1e-12) and np.all(x <= hi + 1e-12)
+        free = (x > lo + 1e-9) & (x < hi - 1e-9)
+        assert np.abs(grad[free]).max(initial=0.0) <= 1e-8 * (1 + np.abs(g).max())
+        assert np.all(grad[np.isclose(x, lo)] >= -1e-8)       # lower bound: pushes outward
+        assert np.all(grad[np.isclose(x, hi)] <= 1e-8)
+
+
+@pytest.mark.unit
+def test_warm_start_needs_fewer_iterations_than_a_cold_start():
+    config = MpcConfig(uplift_enabled=False, max_iter=30, tol=1e-2)
+    mpc = MpcController(REF, config, 0.004, steps=500)
+    s, sd = support_stages(REF, 0.004, 500)
+    for j in range(500):
+        mpc.support_sample(j, s[j], sd[j])
+    integ = Integrator(REF, dt=0.004)
+    z, state, force = integ.z0, None, math.nan
+    cold, first_step_warm, first_step_cold = [], [], []
+    for k in range(60):
+        F = integ.contact_force(z, s[k, 0], sd[k, 0])
+        if k % 5 == 0 and k > 0:
+            shifted = mpc._shifted(config.intervals)
+        u = mpc.command(Measurement(step=k, force=F, state=state, state_force=force)).u
+        if k % 5 == 0 and k > 0:                          # the same problem, from zero
+            solver = GaussNewtonSolver(mpc.problem, config.u_max, 30, 1e-2)
+            result = solver.solve(np.zeros(config.intervals))
+            assert result.converged and np.abs(result.u - mpc.warm).max() < 0.05
+            cold.append(result.iterations)
+            first_step_warm.append(np.linalg.norm(solver.solve(shifted, max_iter=1).u
+                                                  - shifted))
+            first_step_cold.append(np.linalg.norm(solver.solve(np.zeros(config.intervals),
+                                                               max_iter=1).u))
+        state, force = z, F
+        z = integ.step(z, u, s[k], sd[k], k)
+    warm = mpc.stats.iterations[1:]
+    assert all(w <= c for w, c in zip(warm, cold)) and np.mean(warm) < np.mean(cold)
+    assert np.mean(first_step_warm) < 0.5 * np.mean(first_step_cold)   # the RTI step
+
+
+# ------------------------------------------------------------------------ deadline policy
+@pytest.mark.unit
+def test_a_solve_past_its_deadline_applies_the_shifted_previous_plan():
+    ticks = iter(np.arange(0.0, 1e4, 0.05))              # every solve "takes" 50 ms
+    config = MpcConfig(uplift_enabled=False, deadline=0.01)
+    mpc = MpcController(REF, config, 0.004, steps=100, clock=lambda: next(ticks))
+    s, sd = support_stages(REF, 0.004, 100)
+    for j in range(100):
+        mpc.support_sample(j, s[j], sd[j])
+    solutions, applied = [], []
+    integ = Integrator(REF, dt=0.004)
+    z, state = integ.z0, None
+    for k in range(30):
+        F = integ.contact_force(z, s[k, 0], sd[k, 0])
+        before = mpc.warm.copy()
+        fallback = mpc.fallback(k)[0].u if k % 5 == 0 else None
+        u = mpc.command(Measurement(step=k, force=F, state=state)).u
+        if k % 5 == 0:
+            solutions.append(before)
+            applied.append(u)
+            assert u == fallback
+        state = z
+        z = integ.step(z, u, s[k], sd[k], k)
+    assert mpc.stats.overruns == 6
+    for previous, u in zip(solutions, applied):
+        assert u == previous[1]                           # the old plan, one interval on
+    assert applied[0] == 0.0 and applied[1] != 0.0
+
+
+# ------------------------------------------------------------------------ support preview
+@pytest.mark.unit
+def test_support_preview_exact_at_the_samples_interpolated_between():
+    dt = 0.001
+    s, sd = support_stages(REF, dt, 300)
+    preview = SupportPredictor(REF.replace(f1=3.0), dt)   # the model's own f1 is wrong
+    for j in range(300):
+        preview.put(j, s[j], sd[j])
+    s4, sd4 = preview.stages(0.02, 0.004, 50)            # model grid on the knots
+    assert np.array_equal(s4[:, 0], s[20:220:4, 0]) and np.array_equal(s4[:, 1], s[22:222:4, 0])
+    times = 0.0203 + 0.0017 * np.arange(100)            # between the knots
+    s_q, sd_q = preview.values(times)
+    from panto_sim.model.reference import support_motion
+    s_true, sd_true, _ = support_motion(REF, times)
+    assert np.abs(s_q - s_true).max() < 1e-8 and np.abs(sd_q - sd_true).max() < 2e-5
+    s_far, _ = preview.values(np.array([0.5]))            # past the preview: the model
+    assert s_far[0] == support_motion(REF.replace(f1=3.0), 0.5)[0] and preview.filled == 1
+
+
+# ------------------------------------------------------------------------ uplift
+@pytest.mark.unit
+def test_uplift_lag_is_the_exact_exponential_with_limits():
+    lag = UpliftParameters(tau=0.3, p_min=2000.0, p_max=3600.0)
+    actuator = UpliftActuator(2823.0, 0.004, lag)
+    assert actuator.step(None) is None and actuator.step(0.0) is None   # not commanded
+    means = [actuator.step(5000.0)] + [actuator.step(None) for _ in range(249)]
+    t = 0.004 * np.arange(251)
+    exact = 3600.0 + (2823.0 - 3600.0) * np.exp(-t / 0.3)               # clamped target
+    assert abs(actuator.p1 - exact[-1]) < 1e-9
+    integral = 3600.0 * 0.004 - (2823.0 - 3600.0) * 0.3 * np.diff(np.exp(-t / 0.3))
+    assert np.abs(np.array(means) - integral / 0.004).max() < 1e-9     # exact step means
+
+
+@pytest.mark.unit
+def test_a_step_without_uplift_is_bit_identical_and_p1_enters_the_step():
+    integ = Integrator(REF, dt=0.004)
+    s, sd = support_stages(REF, 0.004, 1)
+    z0 = integ.z0
+    assert np.array_equal(integ.step(z0, 10.0, s[0], sd[0]),
+                          integ.step(z0, 10.0, s[0], sd[0], p1=REF.p1))
+    other = Integrator(REF.replace(p1=REF.p1 + 100.0), dt=0.004)
+    assert np.array_equal(integ.step(z0, 10.0, s[0], sd[0], p1=REF.p1 + 100.0),
+                          other.step(z0, 10.0, s[0], sd[0]))
+
+
+# ------------------------------------------------------------------------ closed loop
+@pytest.mark.unit
+def test_exact_model_closed_loop_is_within_one_percent_of_the_offline_optimum(tmp_path):
+    from panto_control.ocp.config import FeedforwardConfig
+    from panto_control.ocp.design import optimize_feedforward
+
+    T, dt = 2.0, 0.02                                      # the paper's grid, n = 1
+    design = optimize_feedforward(REF, FeedforwardConfig(horizon=T, dt=dt))
+    J_opt = design.result.cost
+    config = write_config(tmp_path, horizon={'control_dt': dt, 'substeps': 1,
+                                             'length': 1.0, 'state_gain': 1.0},
+                          uplift={'enabled': False})
+    loop, controller = closed_loop(REF, REF, dt, T, config, lookahead=200)
+    J_mpc = design.problem.cost(loop.u)
+    assert J_opt <= J_mpc <= 1.01 * J_opt
+    assert not controller.mpc.offset_free.inputs.theta.any()   # exact model: no residual
+
+
+@pytest.mark.unit
+def test_offset_free_uplift_holds_the_mean_force_of_a_heavier_pan_head(tmp_path):
+    plant = REF.replace(m5=1.2 * REF.m5)                  # uncontrolled mean -44 N
+    config = write_config(tmp_path)
+    loop, controller = closed_loop(plant, REF, 0.004, 4.0, config)
+    assert abs(loop.force[-500:].mean() + 30.0) < 0.3      # the last 2 s
+    assert loop.force[-500:].std() < 2.0
+    # the plant's own equilibrium: the uplift it needs for -30 N (settled runs of the plant)
+    from panto_control.mpc.offset_free import static_gains
+    F_eq, g_p, _ = static_gains(plant)
+    needed = plant.p1 + (-30.0 - F_eq) / g_p
+    commanded = controller.mpc.offset_free.target
+    assert abs(commanded - needed) < 0.02 * (needed - plant.p1)
+
+
+@pytest.mark.unit
+def test_config_file_defaults_and_refusals(tmp_path):
+    assert load_config() == MpcConfig()                   # the shipped file = the defaults
+    for bad in ({'horizon': {'length': 0.03}}, {'solver': {'max_iterations': 3}},
+                {'support': {'mode': 'guess'}}, {'uplift': {'p_min': 4000.0}}):
+        with pytest.raises(MpcConfigError):
+            load_config(write_config(tmp_path, **bad))
+
+
+@pytest.mark.unit
+def test_robustness_command_writes_the_table(tmp_path, capsys):
+    from panto_sim.cli.main import main
+
+    cases = os.path.join(tmp_path, 'cases.yaml')
+    with open(cases, 'w', encoding='utf-8') as stream:
+        yaml.safe_dump({'run': {'dt': 0.004, 'duration': 0.4},
+                        'cases': [{'name': 'heavy', 'scale': {'m5': 1.2}}]}, stream)
+    out = os.path.join(tmp_path, 'out')
+    assert main(['robustness', '--cases', cases, '--controllers', 'none,mpc', '--out', out,
+                 '--no-plot']) == 0
+    import csv
+    with open(os.path.join(out, 'robustness.csv'), encoding='utf-8') as stream:
+        rows = list(csv.DictReader(stream))
+    assert [r['controller'] for r in rows] == ['none', 'mpc']
+    assert float(rows[0]['reduction_pct']) == 0.0
+    plant = REF.replace(m5=1.2 * REF.m5, dt=0.004, duration=0.4)
+    force = Integrator(plant).run().contact_force
+    assert math.isclose(float(rows[0]['std_continuous']), force.std(), rel_tol=1e-12)
+    assert 'heavy' in capsys.readouterr().out
+    with open(cases, 'w', encoding='utf-8') as stream:
+        yaml.safe_dump({'cases': [{'name': 'x', 'scale': {'m9': 2.0}}]}, stream)
+    assert main(['robustness', '--cases', cases, '--out', out]) == 2
+    assert 'scale.m9: not a plant parameter' in capsys.readouterr().err
