@@ -230,7 +230,10 @@ def test_exact_model_closed_loop_is_within_one_percent_of_the_offline_optimum(tm
                           uplift={'enabled': False})
     loop, controller = closed_loop(REF, REF, dt, T, config, lookahead=200)
     J_mpc = design.problem.cost(loop.u)
-    assert J_opt <= J_mpc <= 1.01 * J_opt
+    assert J_opt <= J_mpc <= 1.01 * J_opt                 # measured: 1 + 7e-5
+    parts, best = design.problem.evaluate(loop.u), design.final
+    controllable = parts['control'] + parts['force']      # without the ~3400 of z~ = 0
+    assert controllable <= 1.01 * (best['control'] + best['force'])
     assert not controller.mpc.offset_free.inputs.theta.any()   # exact model: no residual
 
 
@@ -282,3 +285,48 @@ def test_robustness_command_writes_the_table(tmp_path, capsys):
         yaml.safe_dump({'cases': [{'name': 'x', 'scale': {'m9': 2.0}}]}, stream)
     assert main(['robustness', '--cases', cases, '--out', out]) == 2
     assert 'scale.m9: not a plant parameter' in capsys.readouterr().err
+
+
+# ------------------------------------------------------------------------ the node set
+@pytest.mark.ros
+@pytest.mark.slow
+def test_lockstep_mpc_runs_are_bit_identical_and_equal_the_offline_loop(spawn, tmp_path):
+    from hil_helpers import TOPICS, Listener, finish, forces_by_step, node_cmd
+
+    params = REF.replace(dt=0.004, duration=1.0)
+    grid = {'dt': params.dt, 'duration': params.duration}
+    lookahead = 40
+    runs = []
+    for run in range(2):
+        listener = Listener(TOPICS, name=f'mpc_listener_{run}')
+        logs = {name: open(os.path.join(tmp_path, f'{name}{run}.log'), 'w+', encoding='utf-8')
+                for name in ('catenary', 'mpc', 'simulator')}
+        peers = []
+        try:
+            peers.append(spawn(node_cmd('panto_sim', 'catenary', use_sim_time=True,
+                                        lookahead=lookahead, **grid),
+                               stdout=logs['catenary'], stderr=logs['catenary']))
+            peers.append(spawn(node_cmd('panto_control', 'mpc', use_sim_time=True,
+                                        lookahead=lookahead, uplift_enabled=False, **grid),
+                               stdout=logs['mpc'], stderr=logs['mpc']))
+            simulator = spawn(node_cmd('panto_sim', 'simulator', wait_for_subscribers=1,
+                                       expect_command=True, startup_timeout=120.0, **grid),
+                              stdout=logs['simulator'], stderr=logs['simulator'])
+            finish(simulator, logs, timeout=300)
+            assert listener.wait_for(
+                lambda: len(listener.messages['/pantograph/state']) >= params.steps + 1, 10)
+        finally:
+            listener.close()
+            for peer in peers:                            # no node of this run in the next
+                peer.terminate()
+                peer.wait(timeout=30)
+        forces = forces_by_step(listener)
+        states = {m.step: m for m in listener.messages['/pantograph/state']}
+        runs.append((np.array([forces[k] for k in range(params.steps + 1)]),
+                     np.array([states[k].u for k in range(params.steps)])))
+    assert np.array_equal(runs[0][0], runs[1][0]) and np.array_equal(runs[0][1], runs[1][1])
+    config = write_config(tmp_path, uplift={'enabled': False})
+    loop, _ = closed_loop(params, REF, params.dt, params.duration, config,
+                          lookahead=lookahead)
+    assert np.abs(runs[0][0] - loop.force).max() <= 1e-9
+    assert np.array_equal(runs[0][1], loop.u)

@@ -125,6 +125,8 @@ class MpcController:
 
     def reset(self):
         """Forget the run (a new run starts at step 0)."""
+        self.predictor = Integrator(self.params, dt=self.plant_dt)   # its partition afresh
+        self.offset_free.predictor = self.predictor
         dep, ind = choose_partition(self.params.q0)
         self.z_initial = initial_state(self.params, dep, ind)
         self.states = {}                  # step -> measured state
