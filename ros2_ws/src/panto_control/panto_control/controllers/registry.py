@@ -41,10 +41,21 @@ FEEDFORWARD = ControllerSpec(
 PID = ControllerSpec(name='pid', package='panto_control', executable='contact_force_pid')
 
 
+#: Realtime runs: plant steps between the state the MPC uses and the interval it plans (its
+#: compute budget; the node's deadline is 80 % of (lead - 1) plant steps).
+MPC_REALTIME_LEAD = 11
+
+
 def _mpc_parameters(cfg) -> dict:
-    """The mpc node's parameters for a run: its model file when the run names one."""
+    """The mpc node's parameters for a run: its model file when the run names one; in
+    realtime runs a compute budget and the shifted-plan fallback."""
+    parameters = {}
     model = getattr(cfg, 'model_params_file', None)
-    return {'model_params': os.path.abspath(model)} if model else {}
+    if model:
+        parameters['model_params'] = os.path.abspath(model)
+    if cfg.mode == 'realtime':
+        parameters.update(lead_steps=MPC_REALTIME_LEAD, realtime_fallback=True)
+    return parameters
 
 
 MPC = ControllerSpec(name='mpc', package='panto_control', executable='mpc', clock_driven=True,

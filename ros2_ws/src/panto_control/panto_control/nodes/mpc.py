@@ -95,6 +95,8 @@ class MpcNode(Node):
                                          'shifted previous plan before each solve',
                                          read_only=True)
         check_unknown(self, SETTING_NAMES)
+        if self.realtime_fallback and config.deadline == 0.0:      # the lead's budget
+            config = config.replace(deadline=0.8 * (config.lead_steps - 1) * grid.dt)
         model = load_parameters(model_file or None)                 # ParameterError
         self.dt, self.steps = grid.dt, grid.steps
         self.mpc = MpcController(model, config, self.dt, steps=self.steps)
@@ -111,8 +113,8 @@ class MpcNode(Node):
         self.get_logger().info(
             f'mpc: model {model.digest()}, control_dt {config.control_dt:g} s, horizon '
             f'{config.length:g} s ({config.intervals} intervals x {config.substeps} steps), '
-            f'preview {self.lookahead} steps, uplift '
-            f'{"on" if config.uplift_enabled else "off"}')
+            f'preview {self.lookahead} steps, lead {config.lead_steps} steps, deadline '
+            f'{config.deadline * 1e3:g} ms, uplift {"on" if config.uplift_enabled else "off"}')
 
     def _warm_up(self):
         """Compile and run the kernels once (numba), then forget that run."""
