@@ -16,7 +16,7 @@ import yaml
 from panto_sim.model import kernels
 from panto_sim.model.integrator import Integrator, support_stages
 from panto_sim.model.params import load_parameters
-from panto_sim.model.uplift import UpliftActuator, UpliftParameters
+from panto_sim.model.uplift import UpliftActuator, UpliftInput, UpliftParameters
 
 from panto_control.controllers.closed_loop import (ControllerContext, build_controller,
                                                    run_closed_loop)
@@ -202,6 +202,20 @@ def test_uplift_lag_is_the_exact_exponential_with_limits():
     assert abs(actuator.p1 - exact[-1]) < 1e-9
     integral = 3600.0 * 0.004 - (2823.0 - 3600.0) * 0.3 * np.diff(np.exp(-t / 0.3))
     assert np.abs(np.array(means) - integral / 0.004).max() < 1e-9     # exact step means
+
+
+@pytest.mark.unit
+def test_uplift_input_takes_the_newest_command_at_or_before_the_step():
+    plant = UpliftInput(2823.0, 0.001)
+    assert [plant.p1_for(k) for k in range(3)] == [None] * 3      # never commanded
+    plant.command(5, 0.0)                                          # the message default
+    plant.command(4, float('nan'))
+    assert plant.p1_for(3) is None and plant.received == 0
+    plant.command(4, 3000.0)                                       # both late: they came
+    plant.command(5, 3100.0)                                       # before step 6
+    reference = UpliftActuator(2823.0, 0.001)
+    assert plant.p1_for(6) == reference.step(3100.0)               # the newest wins
+    assert plant.p1_for(7) == reference.step(None) and not plant.pending   # target held
 
 
 @pytest.mark.unit

@@ -102,3 +102,31 @@ class UpliftActuator:
         mean = self.target + gap * self.mean_factor
         self.p1 = self.target + gap * self.decay
         return mean
+
+
+class UpliftInput:
+    """The plant side of the input: uplift commands by step, the p1 of every step.
+
+    What the simulator's plant loop needs (two calls): ``command(step, value)`` for every
+    received ActuatorCommand (its ``uplift`` field), ``p1_for(k)`` before integrating step
+    k, whose result goes to ``Integrator.step(..., p1=...)``. The newest command stamped at
+    or before k sets the target (a late one in realtime still counts once it is there).
+    """
+
+    def __init__(self, p1: float, dt: float, params: UpliftParameters | None = None):
+        self.actuator = UpliftActuator(p1, dt, params)
+        self.pending = {}
+        self.received = 0
+
+    def command(self, step: int, value) -> None:
+        """An uplift command for plant step ``step`` (ignored unless :func:`is_commanded`)."""
+        if is_commanded(value):
+            self.pending[int(step)] = float(value)
+            self.received += 1
+
+    def p1_for(self, k: int):
+        """p1 [N] over step k, or None while nothing was ever commanded (parameter p1)."""
+        newest = None
+        for step in sorted(s for s in self.pending if s <= k):
+            newest = self.pending.pop(step)
+        return self.actuator.step(newest)
