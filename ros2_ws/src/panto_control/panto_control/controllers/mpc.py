@@ -17,8 +17,14 @@ from panto_control.controllers.closed_loop import ControllerType
 from panto_control.mpc.config import load_config
 from panto_control.mpc.controller import Measurement, MpcController
 
-#: Default support preview [plant steps] (the catenary node's ``lookahead`` in an mpc run).
-DEFAULT_LOOKAHEAD = 200
+#: ``lookahead`` = 0: a preview that covers the whole horizon (see :func:`covering_preview`).
+DEFAULT_LOOKAHEAD = 0
+
+
+def covering_preview(config, dt: float) -> int:
+    """Plant steps of preview that cover every horizon: lead + interval + horizon + 1."""
+    return config.lead_steps + int(math.ceil((config.control_dt + config.length) / dt
+                                             - 1e-9)) + 1
 
 
 class MpcLoopController:
@@ -30,10 +36,10 @@ class MpcLoopController:
     support : tuple of two ndarrays, shape (N, 3)
         The line's support at the plant's stage times (what the catenary publishes).
     lookahead : int
-        Preview length in plant steps.
+        Preview length in plant steps (the catenary's ``lookahead``).
     """
 
-    def __init__(self, mpc: MpcController, support, lookahead: int = DEFAULT_LOOKAHEAD):
+    def __init__(self, mpc: MpcController, support, lookahead: int):
         self.mpc = mpc
         self.s_stage, self.sd_stage = support
         self.lookahead = int(lookahead)
@@ -63,7 +69,8 @@ def _build(context, settings):
                          f'dt = {context.dt:g} s); its own control_dt is {config.control_dt:g}'
                          f' s (config)')
     mpc = MpcController(context.model, config, context.dt, steps=context.steps)
-    return MpcLoopController(mpc, context.support, settings['lookahead'])
+    lookahead = settings['lookahead'] or covering_preview(config, context.dt)
+    return MpcLoopController(mpc, context.support, lookahead)
 
 
 CONTROLLER = ControllerType(
