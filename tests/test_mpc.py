@@ -13,13 +13,11 @@ import numpy as np
 import pytest
 import yaml
 
-from panto_sim.model import kernels
-from panto_sim.model.integrator import Integrator, support_stages
-from panto_sim.model.params import load_parameters
-from panto_sim.model.uplift import UpliftActuator, UpliftInput, UpliftParameters
-
-from panto_control.controllers.closed_loop import (ControllerContext, build_controller,
-                                                   run_closed_loop)
+from panto_control.controllers.closed_loop import (
+    ControllerContext,
+    build_controller,
+    run_closed_loop,
+)
 from panto_control.mpc import sensitivity
 from panto_control.mpc.config import MpcConfig, MpcConfigError, load_config
 from panto_control.mpc.controller import Measurement, MpcController
@@ -27,6 +25,9 @@ from panto_control.mpc.horizon import HorizonProblem
 from panto_control.mpc.solver import GaussNewtonSolver, box_qp
 from panto_control.mpc.support import SupportPredictor
 from panto_control.ocp import sensitivities as ocp_sensitivities
+from panto_sim.model.integrator import Integrator, support_stages
+from panto_sim.model.params import load_parameters
+from panto_sim.model.uplift import UpliftActuator, UpliftInput, UpliftParameters
 
 REF = load_parameters()
 
@@ -327,8 +328,8 @@ def test_lockstep_mpc_runs_are_bit_identical_and_equal_the_offline_loop(spawn, t
                                        expect_command=True, startup_timeout=120.0, **grid),
                               stdout=logs['simulator'], stderr=logs['simulator'])
             finish(simulator, logs, timeout=300)
-            assert listener.wait_for(
-                lambda: len(listener.messages['/pantograph/state']) >= params.steps + 1, 10)
+            assert listener.wait_for(lambda listener=listener: len(
+                listener.messages['/pantograph/state']) >= params.steps + 1, 10)
         finally:
             listener.close()
             for peer in peers:                            # no node of this run in the next

@@ -72,11 +72,16 @@ def _settings(name, args, model, reference):
 
 
 def run(args):
-    from panto_sim.model.params import ParameterError, load_parameters
-
     from panto_control.mpc.config import MpcConfigError, load_config
-    from panto_control.mpc.robustness import (CasesError, load_cases, run_case,
-                                              table_lines, write_csv, write_plot)
+    from panto_control.mpc.robustness import (
+        CasesError,
+        load_cases,
+        run_case,
+        table_lines,
+        write_csv,
+        write_plot,
+    )
+    from panto_sim.model.params import ParameterError, load_parameters
 
     controllers = _controllers(args.controllers)
     out = check_directory(args.out)

@@ -28,10 +28,9 @@ import math
 import os
 from dataclasses import dataclass, fields, replace
 
-from panto_sim.model.params import package_share
-
 from panto_control.ocp.config import FeedforwardConfig
 from panto_control.ocp.cost import N_STATE, STATE_NAMES
+from panto_sim.model.params import package_share
 
 _PAPER = FeedforwardConfig()
 SUPPORT_MODES = ('preview', 'model')

@@ -35,14 +35,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from panto_sim.model import kernels
-from panto_sim.model.integrator import Integrator, choose_partition, initial_state
-
 from panto_control.mpc.config import MpcConfig
 from panto_control.mpc.horizon import HorizonProblem
 from panto_control.mpc.offset_free import OffsetFree
 from panto_control.mpc.solver import GaussNewtonSolver
 from panto_control.mpc.support import SupportPredictor
+from panto_sim.model import kernels
+from panto_sim.model.integrator import Integrator, choose_partition, initial_state
 
 
 @dataclass

@@ -24,11 +24,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from panto_sim.model import kernels
-from panto_sim.model.integrator import SimulationError, choose_partition
-
 from panto_control.mpc import sensitivity
 from panto_control.mpc.config import MpcConfig
+from panto_sim.model import kernels
+from panto_sim.model.integrator import SimulationError, choose_partition
 
 
 class HorizonProblem:

@@ -35,11 +35,10 @@ import math
 
 import numpy as np
 
-from panto_sim.model.integrator import Integrator, choose_partition
-from panto_sim.model.uplift import UpliftActuator, UpliftParameters
-
 from panto_control.mpc import sensitivity
 from panto_control.mpc.disturbance import SupportRegression
+from panto_sim.model.integrator import Integrator, choose_partition
+from panto_sim.model.uplift import UpliftActuator, UpliftParameters
 
 #: Duration [s] of the settling runs that give the model's static gains, and of the
 #: averaging window at their end.

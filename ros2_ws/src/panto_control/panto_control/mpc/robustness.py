@@ -122,9 +122,13 @@ def _case(path, index, entry) -> Case:
 
 def run_case(case: Case, base, model, controller: str, run: dict, settings=None) -> dict:
     """One row of the table: ``controller`` on the plant of ``case`` (see COLUMNS)."""
-    from panto_control.controllers.closed_loop import (ControllerContext, build_controller,
-                                                       force_statistics, run_closed_loop,
-                                                       uncontrolled_force)
+    from panto_control.controllers.closed_loop import (
+        ControllerContext,
+        build_controller,
+        force_statistics,
+        run_closed_loop,
+        uncontrolled_force,
+    )
 
     plant = case.plant(base)
     dt, duration = run['dt'], run['duration']

@@ -25,10 +25,9 @@ from __future__ import annotations
 import numba
 import numpy as np
 
+from panto_control.ocp import sensitivities as ocp_sensitivities
 from panto_sim.model import _generated as gen
 from panto_sim.model import kernels
-
-from panto_control.ocp import sensitivities as ocp_sensitivities
 
 _jit = numba.njit(cache=True, fastmath=False, nogil=True)
 

@@ -119,8 +119,9 @@ class GaussNewtonSolver:
         max_iter = self.max_iter if max_iter is None else int(max_iter)
         tol = self.tol if tol is None else float(tol)
         u = np.clip(np.asarray(u_init, dtype=float), -self.u_max, self.u_max)
-        cost, step, converged, it = math.nan, math.inf, False, 0
-        for it in range(1, max_iter + 1):
+        cost, step, converged, iterations = math.nan, math.inf, False, 0
+        while iterations < max_iter:
+            iterations += 1
             cost, H, g = self.problem.linearize(u)
             du = box_qp(H, g, -self.u_max - u, self.u_max - u)
             if max_iter > 1:
@@ -130,7 +131,8 @@ class GaussNewtonSolver:
             if step <= tol:
                 converged = True
                 break
-        return SolveResult(u=u, iterations=it, cost=cost, step=step, converged=converged)
+        return SolveResult(u=u, iterations=iterations, cost=cost, step=step,
+                           converged=converged)
 
     def _safeguard(self, u, du, cost):
         """Halve a step that raises J (multi-iteration mode only)."""

@@ -28,17 +28,21 @@ import sys
 import numpy as np
 from rclpy.node import Node
 
+from panto_control.mpc.config import SUPPORT_MODES, load_config
+from panto_control.mpc.controller import Measurement, MpcController
 from panto_msgs.msg import ActuatorCommand, CatenaryState, ContactForce, PantographState
 from panto_sim.hil.core import stamp_of_step, step_of_stamp
 from panto_sim.hil.plant import taylor_stages
 from panto_sim.model.params import PantographParameters, load_parameters
 from panto_sim.ros.node_main import run_node
 from panto_sim.ros.parameters import check_unknown, declare, declare_model_parameters
-from panto_sim.ros.qos import (COMMAND_TOPIC, CONTACT_FORCE_TOPIC, STATE_TOPIC, STREAM_QOS,
-                               SUPPORT_TOPIC)
-
-from panto_control.mpc.config import SUPPORT_MODES, load_config
-from panto_control.mpc.controller import Measurement, MpcController
+from panto_sim.ros.qos import (
+    COMMAND_TOPIC,
+    CONTACT_FORCE_TOPIC,
+    STATE_TOPIC,
+    STREAM_QOS,
+    SUPPORT_TOPIC,
+)
 
 #: The node's settings (besides the run grid dt and duration).
 SETTING_NAMES = ('config_file', 'model_params', 'control_dt', 'horizon', 'substeps',
