@@ -11,9 +11,11 @@ resumed. One ROS test checks the closed loop against the PID node in lockstep.
 import json
 import os
 import re
+import shutil
 import signal
 import subprocess
 import sys
+import tempfile
 import textwrap
 import time
 
@@ -48,7 +50,7 @@ grid:
 CASES = 16
 
 
-def context(params, dt, duration, control_dt=None):
+def context(dt, duration, control_dt=None):
     return ControllerContext(dt=dt, control_dt=control_dt or dt, duration=duration,
                              steps=int(round(duration / dt)), model=load_parameters())
 
@@ -57,7 +59,7 @@ def context(params, dt, duration, control_dt=None):
 @pytest.mark.unit
 def test_uncontrolled_loop_equals_the_compiled_whole_run():
     params = load_parameters().replace(duration=4.0)
-    loop = run_closed_loop(params, build_controller('none', context(params, 0.02, 4.0)),
+    loop = run_closed_loop(params, build_controller('none', context(0.02, 4.0)),
                            dt=0.02, duration=4.0)
     whole = Integrator(params).run(steps=200)
     assert np.array_equal(loop.force, whole.contact_force)
@@ -70,7 +72,7 @@ def test_feedforward_is_held_on_its_own_grid():
     """At dt = 4 ms the file's 0.02 s values hold for 5 steps each (simulate with repeats)."""
     params = load_parameters().replace(dt=0.004, duration=2.0)
     feedforward = read_feedforward(reference_feedforward_file())
-    ctx = context(params, 0.004, 2.0)
+    ctx = context(0.004, 2.0)
     loop = run_closed_loop(params, build_controller('feedforward', ctx), dt=0.004,
                            duration=2.0)
     held = np.repeat(feedforward.u[:100], 5)
@@ -84,7 +86,7 @@ def test_feedforward_is_held_on_its_own_grid():
 def test_pid_answers_the_force_of_its_own_step_like_the_lockstep_node():
     """A hand-written lockstep loop (simulator + PID node semantics) gives the same bits."""
     params = load_parameters().replace(dt=0.001, duration=1.0)
-    loop = run_closed_loop(params, build_controller('pid', context(params, 0.001, 1.0),
+    loop = run_closed_loop(params, build_controller('pid', context(0.001, 1.0),
                                                     {'kp': 40.0}), dt=0.001, duration=1.0)
     integ, law = Integrator(params), ContactForcePid(kp=40.0, dt=0.001)
     s, sd = support_stages(params, params.dt, params.steps)
@@ -102,7 +104,7 @@ def test_pid_answers_the_force_of_its_own_step_like_the_lockstep_node():
 @pytest.mark.unit
 def test_actuator_delay_shifts_the_applied_history():
     params = load_parameters().replace(dt=0.02, duration=2.0)
-    ctx = context(params, 0.02, 2.0)
+    ctx = context(0.02, 2.0)
     loop = run_closed_loop(params, build_controller('feedforward', ctx), dt=0.02,
                            duration=2.0, delay_steps=3)
     u = read_feedforward(reference_feedforward_file()).u[:100]
@@ -114,7 +116,7 @@ def test_actuator_delay_shifts_the_applied_history():
 @pytest.mark.unit
 def test_noise_reaches_only_the_measurement_and_is_seeded():
     params = load_parameters().replace(dt=0.001, duration=0.5)
-    ctx = context(params, 0.001, 0.5)
+    ctx = context(0.001, 0.5)
     runs = [run_closed_loop(params, build_controller('pid', ctx), dt=0.001, duration=0.5,
                             noise_std=2.0, seed=seed) for seed in (7, 7, 8)]
     assert np.array_equal(runs[0].force, runs[1].force)
@@ -122,6 +124,28 @@ def test_noise_reaches_only_the_measurement_and_is_seeded():
     clean = run_closed_loop(params, build_controller('pid', ctx), dt=0.001, duration=0.5)
     assert runs[0].force[0] == clean.force[0]                 # F_0 is before any command
     assert not np.array_equal(runs[0].force[1:], clean.force[1:])
+
+
+@pytest.mark.slow
+def test_optimal_feedforward_per_operating_point_beats_the_nominal_file():
+    """Issue 13: at f1 x 1.05 the nominal file is worse than no control; the optimum for the
+    case's own plant (knowledge: plant) is not, and with knowledge: model it is the file."""
+    nominal = load_parameters()
+    plant = nominal.replace(f1=1.05 * nominal.f1)
+    ctx = ControllerContext(dt=0.02, control_dt=0.02, duration=10.0, steps=500,
+                            model=nominal, plant=plant)
+    baseline = uncontrolled_force(plant, 0.02, 10.0)
+
+    def reduction(name, **settings):
+        loop = run_closed_loop(plant, build_controller(name, ctx, settings), dt=0.02,
+                               duration=10.0)
+        return force_statistics(loop.force, baseline)['reduction_pct']
+
+    shipped = reduction('feedforward')
+    assert shipped < 0.0
+    assert reduction('optimal_feedforward', knowledge='plant') > 90.0
+    assert reduction('optimal_feedforward', knowledge='model') == pytest.approx(shipped,
+                                                                                abs=2.0)
 
 
 @pytest.mark.unit
@@ -149,7 +173,8 @@ def write(tmp_path, text, name='spec.yaml'):
 
 
 BAD_SPECS = {
-    'unknown parameter': ("controllers: [none]\ngrid: {m9: [1.0, 2.0]}\n", "unknown parameter 'm9'"),
+    'unknown parameter': ("controllers: [none]\ngrid: {m9: [1.0, 2.0]}\n",
+                          "unknown parameter 'm9'"),
     'empty list': ("controllers: [none]\ngrid: {m5: []}\n", 'empty range'),
     'empty linspace': ("controllers: [none]\ngrid: {m5: {linspace: [1.0, 2.0, 0]}}\n",
                        'empty range'),
@@ -162,6 +187,8 @@ BAD_SPECS = {
                             "{k3: {distribution: normal, low: 1.0}}}\n", 'takes mean and std'),
     'unknown controller': ("controllers: [none, lqr]\n", "unknown controller 'lqr'"),
     'unknown setting': ("controllers: [{name: pid, kq: 1.0}]\n", 'unknown setting(s) kq'),
+    'bad choice': ("controllers: [{name: optimal_feedforward, knowledge: oracle}]\n",
+                   'must be one of model, plant'),
     'bad grid': ("controllers: [none]\nrun: {dt: 0.003, duration: 1.0}\n", 'whole number'),
 }
 
@@ -235,6 +262,14 @@ def test_journal_ignores_a_torn_last_line(tmp_path):
 
 
 # ------------------------------------------------------------------------ sweeps (Ray)
+@pytest.fixture
+def ray_env(ros_env):
+    """Environment of a sweep child: Ray's session files in a private directory."""
+    scratch = tempfile.mkdtemp(prefix='panto_ray_')    # short: Ray's socket paths
+    yield dict(ros_env, RAY_TMPDIR=scratch)
+    shutil.rmtree(scratch, ignore_errors=True)
+
+
 @pytest.fixture(scope='module')
 def small_spec(tmp_path_factory):
     return write(tmp_path_factory.mktemp('spec'), SMALL_SPEC, 'small.yaml')
@@ -293,9 +328,12 @@ def our_listeners(pgid):
 @pytest.mark.ray
 @pytest.mark.slow
 def test_local_ray_sweep_equals_the_serial_loop_and_records_failures(
-        small_spec, serial_table, tmp_path, spawn):
+        small_spec, serial_table, tmp_path, spawn, ray_env):
+    if isolation.unshare_command() is None:
+        pytest.skip('no network namespace can be created here')
     out = str(tmp_path / 'ray')
-    proc = spawn(PANTO + [small_spec, '--out', out, '--workers', '2', '--no-plots'])
+    proc = spawn(PANTO + [small_spec, '--out', out, '--workers', '2', '--no-plots'],
+                 env=ray_env)
     listeners = []
     while proc.poll() is None:                    # Ray's servers: none visible out here
         listeners += our_listeners(proc.pid)
@@ -310,8 +348,8 @@ def test_local_ray_sweep_equals_the_serial_loop_and_records_failures(
     assert [table['m5'][i] for i in failed] == [-7.5] * (CASES // 2)   # the others finished
     assert all("'m5' = -7.5 kg: must be > 0" in table['error'][i] for i in failed)
     assert all(np.isfinite(table['std_F'][i]) for i in range(CASES) if i not in failed)
-    workers = {r['worker'] for r in journal_records(out)}
-    assert len(workers) >= 2 and not any(w.startswith('local:') for w in workers)
+    nodes = {r['worker'].split(':')[0] for r in journal_records(out)}
+    assert nodes == {isolation.NODE_ADDRESS}        # Ray workers ran them, on the loopback
 
 
 CLUSTER_SCRIPT = """
@@ -352,9 +390,10 @@ def test_two_node_loopback_cluster_gives_the_identical_table(small_spec, serial_
 @pytest.mark.ray
 @pytest.mark.slow
 def test_resume_after_sigkill_of_the_driver_skips_finished_cases(small_spec, serial_table,
-                                                                 tmp_path, spawn):
+                                                                 tmp_path, spawn, ray_env):
     out = str(tmp_path / 'resume')
-    proc = spawn(PANTO + [small_spec, '--out', out, '--workers', '2', '--no-plots'])
+    proc = spawn(PANTO + [small_spec, '--out', out, '--workers', '2', '--no-plots'],
+                 env=ray_env)
     journal = os.path.join(out, JOURNAL)
     deadline = time.monotonic() + 300
     while time.monotonic() < deadline and proc.poll() is None:
@@ -369,7 +408,7 @@ def test_resume_after_sigkill_of_the_driver_skips_finished_cases(small_spec, ser
     assert not os.path.exists(os.path.join(out, 'results.parquet'))   # killed before it
     rerun = subprocess.run(PANTO + [small_spec, '--out', out, '--workers', '2',
                                     '--no-plots'], capture_output=True, text=True,
-                           timeout=600)
+                           timeout=600, env=ray_env)
     assert rerun.returncode == 0, rerun.stderr
     assert f'{CASES - len(done)} cases run now, {len(done)} already finished' in rerun.stdout
     records = journal_records(out)
@@ -404,7 +443,7 @@ def test_closed_loop_equals_the_pid_node_in_lockstep(spawn, tmp_path):
     forces = forces_by_step(listener)
     online = np.array([forces[k] for k in range(params.steps + 1)])
     states = {m.step: m for m in listener.messages['/pantograph/state']}
-    ctx = context(params, params.dt, params.duration)
+    ctx = context(params.dt, params.duration)
     loop = run_closed_loop(params, build_controller('pid', ctx), dt=params.dt,
                            duration=params.duration)
     assert np.abs(online - loop.force).max() <= 1e-9

@@ -1,8 +1,8 @@
 """Compiled forward sweep for the RK4-stage quadrature variant of the discrete problem.
 
 (The node sweeps, with or without the projection, are
-:func:`panto_control.ocp.sensitivities.simulate_sensitivities`.) The running cost can also be integrated
-by the *same* RK4 scheme as the state (the cost integral as an extra, unprojected state
+:func:`panto_control.ocp.sensitivities.simulate_sensitivities`.) The running cost can also be
+integrated by the *same* RK4 scheme as the state (the cost integral as an extra, unprojected state
 c_dot = g(z, u, F), the usual multiple-shooting formulation):
 
     c_{k+1} - c_k = dt/6 (g(y1) + 2 g(y2) + 2 g(y3) + g(y4))
@@ -19,10 +19,9 @@ from __future__ import annotations
 
 import numba
 import numpy as np
-from panto_sim.model import kernels
 
-from panto_control.ocp.sensitivities import (chain_projection, contact_force_gradient,
-                                             rk4_tangents)
+from panto_control.ocp.sensitivities import chain_projection, contact_force_gradient, rk4_tangents
+from panto_sim.model import kernels
 
 _jit = numba.njit(cache=True, nogil=True)
 _contact_force = kernels.contact_force

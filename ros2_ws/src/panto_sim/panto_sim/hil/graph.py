@@ -4,8 +4,8 @@ One description used by ``panto run`` (:mod:`panto_sim.hil.orchestrate`, process
 ``launch/hil.launch.py`` (launch_ros ``Node`` actions).  ROS-free.
 
 Controllers come from the entry-point group :data:`CONTROLLER_GROUP`: a package registers a
-:class:`ControllerSpec` per controller (panto_control registers ``feedforward`` and ``pid``),
-so panto_sim names none of them.  Built in: ``none`` (no controller) and ``external`` (the
+:class:`ControllerSpec` per controller (the control package registers ``feedforward``,
+``pid``, ...), so this package names none of them.  Built in: ``none`` (no controller) and ``external`` (the
 user's controller, started by the user).
 """
 
@@ -130,9 +130,11 @@ def node_graph(cfg: RunConfig) -> list:
     recording = recording_path(cfg)
     if recording:
         attachment = spec.attachment(cfg) if spec is not None else None
-        nodes.append(NodeSpec('recorder', 'panto_sim', 'recorder', {
-            'output': recording, 'controller': cfg.controller,
-            'feedforward_file': attachment or ''}, model_parameters=False))
+        recorder = {'output': recording, 'controller': cfg.controller}
+        if attachment:
+            recorder['feedforward_file'] = attachment
+        nodes.append(NodeSpec('recorder', 'panto_sim', 'recorder', recorder,
+                              model_parameters=False))
     nodes.append(NodeSpec('catenary', 'panto_sim', 'catenary', dict(peers)))
     if spec is not None:
         parameters = dict(peers) if spec.clock_driven else {'use_sim_time': True}

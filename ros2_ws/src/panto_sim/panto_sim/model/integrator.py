@@ -20,8 +20,8 @@ import numpy as np
 
 from panto_sim.model import kernels
 from panto_sim.model._generated import PARAM_NAMES
-from panto_sim.model.reference import PantographModel, support_motion
 from panto_sim.model.params import PantographParameters
+from panto_sim.model.reference import PantographModel, support_motion
 
 
 #: Index of the uplift force p1 in the kernel parameter vector (per-step uplift input).

@@ -25,6 +25,7 @@ from panto_sim.hil.settings import PLANT_SETTINGS, RUNTIME_SETTINGS, SETTINGS_BY
     PlantSettings
 from panto_sim.ros.node_main import flush_publishers, run_node
 from panto_sim.ros.parameters import check_unknown, declare_setting, model_parameters
+from panto_sim.ros.recorder_gate import RecorderBackpressure
 from panto_sim.ros.qos import (CLOCK_QOS, CLOCK_TOPIC, COMMAND_TOPIC, CONTACT_FORCE_TOPIC,
                                DIAGNOSTICS_QOS, DIAGNOSTICS_TOPIC, LATCHED_QOS, RUN_INFO_TOPIC,
                                STATE_TOPIC, STREAM_QOS, SUPPORT_TOPIC)
@@ -61,6 +62,7 @@ class SimulatorNode(Node):
         self.create_subscription(CatenaryState, SUPPORT_TOPIC, self._on_support, STREAM_QOS)
         self.create_subscription(ActuatorCommand, COMMAND_TOPIC, self._on_command,
                                  STREAM_QOS)
+        self.recorders = RecorderBackpressure(self, self.params.dt)  # never outrun them
         self.executor_ = EventsExecutor()
         self.executor_.add_node(self)
         self.get_logger().info(
@@ -97,6 +99,9 @@ class SimulatorNode(Node):
     def input_publishers(self, what):
         return [f'{i.node_namespace.rstrip("/")}/{i.node_name}'
                 for i in self.get_publishers_info_by_topic(INPUT_TOPICS[what])]
+
+    def hold(self, k):
+        self.recorders.wait(k, self.plant.spin_until)
 
     def state_subscribers(self):
         return self.count_subscribers(STATE_TOPIC)
@@ -151,8 +156,7 @@ class SimulatorNode(Node):
 
     def _flush(self):
         """Before exit: every live subscriber acknowledged every message (no lost tail)."""
-        if not flush_publishers(self):
-            self.get_logger().warn('not every subscriber acknowledged the last messages')
+        flush_publishers(self)               # warns, naming topics and subscribers, if not
         self.spin_once(0.05)
 
 
