@@ -96,6 +96,34 @@ def test_gauss_newton_gradient_equals_central_differences_of_the_cost():
 
 
 @pytest.mark.unit
+def test_horizon_cost_and_gradient_equal_the_multirate_offline_problem():
+    """A second formulation: the offline multirate problem (issue 12's PantographOCP, exact
+    adjoint) started from the same state with the same support samples."""
+    from panto_control.ocp.config import FeedforwardConfig
+    from panto_control.ocp.problem import PantographOCP
+
+    config = MpcConfig(length=0.2, uplift_enabled=False)          # 10 controls x 5 steps
+    n = config.intervals * config.substeps
+    t0 = 0.36
+    s, sd = support_stages(REF, config.model_dt, n, t0)
+    rng = np.random.default_rng(3)
+    integ = Integrator(REF, dt=config.model_dt)
+    z0 = integ.run(u=np.full(90, 40.0)).z[-1]                    # a state off the start
+    mine = HorizonProblem(REF, config)
+    mine.set_horizon(z0, s, sd, np.full(n, REF.p1), terminal=True)
+    offline = PantographOCP(REF, FeedforwardConfig(horizon=0.2, control_dt=0.02, dt=0.004),
+                            z0=z0, support=(s, sd))
+    u = rng.normal(0.0, 100.0, config.intervals)
+    J, _, g = mine.linearize(u)
+    J_off, g_off = offline.cost_and_gradient(u)
+    Z, F = offline.simulate(u)
+    node0 = 0.5 * 0.5 * 0.004 * (float(np.sum(np.array(config.Q_z) * Z[0] ** 2))
+                                 + config.Q_F * (F[0] - config.F_ref) ** 2)
+    assert math.isclose(J + node0, J_off, rel_tol=1e-12)          # the same discrete cost
+    assert np.abs(g - g_off).max() <= 1e-9 * np.abs(g_off).max()  # tangent vs adjoint
+
+
+@pytest.mark.unit
 def test_box_qp_satisfies_the_kkt_conditions():
     rng = np.random.default_rng(7)
     for _ in range(20):
@@ -234,19 +262,22 @@ def test_a_step_without_uplift_is_bit_identical_and_p1_enters_the_step():
 # ------------------------------------------------------------------------ closed loop
 @pytest.mark.unit
 def test_exact_model_closed_loop_is_within_one_percent_of_the_offline_optimum(tmp_path):
+    """The MPC at its defaults (50 Hz, 5 substeps) with a long horizon on the exact model
+    against the adjoint-CG optimum of the multirate offline problem over the run."""
     from panto_control.ocp.config import FeedforwardConfig
     from panto_control.ocp.design import optimize_feedforward
 
-    T, dt = 2.0, 0.02                                      # the paper's grid, n = 1
-    design = optimize_feedforward(REF, FeedforwardConfig(horizon=T, dt=dt))
+    T, dt = 2.0, 0.004
+    design = optimize_feedforward(REF, FeedforwardConfig(horizon=T, control_dt=0.02, dt=dt))
     J_opt = design.result.cost
-    config = write_config(tmp_path, horizon={'control_dt': dt, 'substeps': 1,
-                                             'length': 1.0, 'state_gain': 1.0},
+    config = write_config(tmp_path, horizon={'length': 1.0, 'state_gain': 1.0},
                           uplift={'enabled': False})
-    loop, controller = closed_loop(REF, REF, dt, T, config, lookahead=200)
-    J_mpc = design.problem.cost(loop.u)
-    assert J_opt <= J_mpc <= 1.01 * J_opt                 # measured: 1 + 7e-5
-    parts, best = design.problem.evaluate(loop.u), design.final
+    loop, controller = closed_loop(REF, REF, dt, T, config)
+    u = loop.u[::5]                                       # one value per control interval
+    assert np.array_equal(np.repeat(u, 5), loop.u)
+    J_mpc = design.problem.cost(u)
+    assert J_opt <= J_mpc <= 1.01 * J_opt
+    parts, best = design.problem.evaluate(u), design.final
     controllable = parts['control'] + parts['force']      # without the ~3400 of z~ = 0
     assert controllable <= 1.01 * (best['control'] + best['force'])
     assert not controller.mpc.offset_free.inputs.theta.any()   # exact model: no residual

@@ -72,9 +72,22 @@ class SupportRegression:
         return np.column_stack([np.ones(times.shape[0]), s / SCALE_S, sd / (SCALE_S * SCALE_W),
                                 s_d / SCALE_S, sd_d / (SCALE_S * SCALE_W)])
 
+    def feature(self, t: float) -> np.ndarray:
+        """phi at one time t, shape (5,) (the scalar path: one step's observation)."""
+        s, sd = self.support.value(t)
+        s_d, sd_d = self.support.value(t - self.delay)
+        return np.array([1.0, s / SCALE_S, sd / (SCALE_S * SCALE_W), s_d / SCALE_S,
+                         sd_d / (SCALE_S * SCALE_W)])
+
+    def value(self, t: float) -> np.ndarray:
+        """d(t) at one time, shape (outputs,)."""
+        if not self.theta.any():
+            return np.zeros(self.outputs)
+        return self.theta @ self.feature(t)
+
     def update(self, t: float, values) -> None:
         """One observation y (outputs,) at time t."""
-        phi = self.features([t])[0]
+        phi = self.feature(t)
         values = np.asarray(values, dtype=float)
         Pphi = self.P @ phi
         gain = Pphi / (self.forgetting + phi @ Pphi)

@@ -114,11 +114,11 @@ class OffsetFree:
     def model_p1(self, p1_step, t: float) -> float:
         """The model's p1 over the plant step at t whose uplift-model value is ``p1_step``."""
         base = self.params.p1 if p1_step is None else p1_step
-        return base + float(self.disturbance(t)[0][0])
+        return base + float(self.inputs.value(t)[0])
 
     def model_u(self, u: float, t: float) -> float:
         """The model's input for the command u over the plant step at t [N]."""
-        return u + float(self.disturbance(t)[1][0])
+        return u + float(self.inputs.value(t)[1])
 
     def observe_state(self, j, states, commands, support, force=math.nan) -> None:
         """Update the estimates with the measured state z_j (and its reported F_j)."""
@@ -133,7 +133,7 @@ class OffsetFree:
         u, p1_step, _ = commands[j - 1]
         t = t_j - self.dt
         s3, sd3 = support.plant_stages(j - 1)
-        (d_p,), (d_u,) = self.disturbance(t)
+        d_p, d_u = self.inputs.value(t)
         p1 = (self.params.p1 if p1_step is None else p1_step) + d_p
         z_prev = np.ascontiguousarray(states[j - 1])
         out, Jz, Ju = np.empty(8), np.empty((8, 8)), np.empty(8)

@@ -77,6 +77,19 @@ class SupportPredictor:
         s, sd = self.values(stage_times(t0, h, n).ravel())
         return s.reshape(n, 3), sd.reshape(n, 3)
 
+    def value(self, t: float):
+        """(s, s_dot) at one time t: a sample's own numbers when t is a knot, else values()."""
+        if self.mode == 'preview':
+            half = 0.5 * self.dt
+            j = round(t / half)
+            if abs(j * half - t) <= _GRID_TOL * max(half, abs(t)):
+                k, odd = divmod(j, 2)
+                slot = k % CAPACITY
+                if self._step[slot] == k:
+                    return self._s[slot, odd], self._sd[slot, odd]
+        s, sd = self.values(np.array([t]))
+        return s[0], sd[0]
+
     def values(self, times):
         """s, s_dot [m, m/s] at ``times`` (m,): the samples where they reach, else eq. (1)."""
         times = np.asarray(times, dtype=float)
