@@ -261,6 +261,7 @@ def test_a_step_without_uplift_is_bit_identical_and_p1_enters_the_step():
 
 # ------------------------------------------------------------------------ closed loop
 @pytest.mark.unit
+@pytest.mark.slow
 def test_exact_model_closed_loop_is_within_one_percent_of_the_offline_optimum(tmp_path):
     """The MPC at its defaults (50 Hz, 5 substeps) with a long horizon on the exact model
     against the adjoint-CG optimum of the multirate offline problem over the run."""
