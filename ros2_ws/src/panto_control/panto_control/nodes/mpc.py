@@ -163,8 +163,8 @@ class MpcNode(Node):
             if self.realtime_fallback:
                 b = self.mpc.boundary_after(k)
                 if b is not None:
-                    self._publish(zip(range(b, b + len(self.mpc.fallback(b))),
-                                      self.mpc.fallback(b)))
+                    fallback = self.mpc.fallback(b)
+                    self._publish(zip(range(b, b + len(fallback)), fallback))
             self._publish(self.mpc.advance(meas))
             self.next_step = k + 1
 
