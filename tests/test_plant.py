@@ -339,3 +339,17 @@ def test_report_histograms_share_their_bins():
         counts, _ = np.histogram(force, bins=edges)
         assert counts.sum() == force.size          # every sample in the shared range
     assert edges[0] == min(f.min() for _, _, f in runs)
+
+
+def test_a_commanded_uplift_settles_the_plant_at_that_p1(params):
+    """ActuatorCommand.uplift through the plant loop: after the lag (tau = 0.3 s) the plant
+    rides as the same plant with p1 = that value does (an independent run of the model)."""
+    long = params.replace(duration=6.0)
+    plant, io = make_plant(long, expect_command=True)
+    io.command_hook = lambda k, force: plant.on_command(k, 0.0, 3000.0 if k >= 10 else 0.0)
+    assert plant.run() == 0
+    forces = np.array([f for _, f in io.forces])
+    reference = simulate(long.replace(p1=3000.0)).contact_force
+    last = slice(-50, None)                              # the last second: e^(-15) settled
+    assert abs(forces[last].mean() - reference[last].mean()) < 1e-3 * abs(reference.mean())
+    assert abs(forces[last].mean() - simulate(long).contact_force[last].mean()) > 1.0

@@ -27,6 +27,7 @@ from panto_sim.hil.core import POLICY_HOLD, POLICY_STOP, CommandGate, RunStats, 
 from panto_sim.hil.realtime import make_realtime
 from panto_sim.hil.settings import PlantSettings
 from panto_sim.model.integrator import Integrator, SimulationError
+from panto_sim.model.uplift import UpliftInput, UpliftParameters
 
 #: Wall time after the discovery conditions hold before the first step [s] (endpoint match).
 DISCOVERY_SETTLE = 0.5
@@ -97,6 +98,9 @@ class Plant:
         self.integrator = Integrator(params)
         self.dt, self.steps = params.dt, params.steps
         self.gate = CommandGate(u_max=settings.u_max, limit_policy=settings.command_limit_policy)
+        # the uplift p1 as a plant input: the parameter value until a first command
+        self.uplift = UpliftInput(params.p1, self.dt, UpliftParameters(
+            settings.uplift_tau, settings.uplift_min, settings.uplift_max))
         self.commands = StepBuffer()
         self.support = StepBuffer()
         self.stats = RunStats(dt=self.dt)
@@ -138,11 +142,13 @@ class Plant:
             self.support.put(step, REJECTED)
             self._rejections[step] = 'non-finite support sample'
 
-    def on_command(self, step: int, force: float) -> None:
-        """A command for ``step`` [N]; late ones are counted as stale and ignored."""
+    def on_command(self, step: int, force: float, uplift: float = 0.0) -> None:
+        """A command for ``step``: force u [N] and optionally the uplift p1 [N] (0 or NaN:
+        not commanded); late ones are counted as stale and ignored."""
         if step <= self.commands.consumed_upto:
             self.commands.put(step, None)
             return
+        self.uplift.command(step, uplift)
         self.commanded = True
         self._silent = False
         value, reason = self.gate.filter(force)
@@ -464,4 +470,4 @@ class Plant:
                 if realtime:
                     gc.collect(0)        # young objects only: well below a millisecond
             if k < self.steps:
-                z = integ.step(z, u, support[0], support[1], k)
+                z = integ.step(z, u, support[0], support[1], k, p1=self.uplift.p1_for(k))

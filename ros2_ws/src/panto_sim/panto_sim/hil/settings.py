@@ -10,6 +10,9 @@ from __future__ import annotations
 from dataclasses import dataclass, field, make_dataclass
 
 from panto_sim.hil.core import LIMIT_POLICIES, LIMIT_SATURATE, MODES, POLICY_HOLD, TIMEOUT_POLICIES
+from panto_sim.model.uplift import UpliftParameters
+
+_UPLIFT = UpliftParameters()       # the actuator's defaults (lag and limits)
 
 
 @dataclass(frozen=True)
@@ -51,6 +54,13 @@ PLANT_SETTINGS = (
             'its deadline is a deadline miss [s]', read_only=False, float_range=(0.0, 10.0)),
     Setting('realtime_priority', 0, 'realtime mode: SCHED_FIFO priority of this process '
             '(1-99; needs CAP_SYS_NICE; 0 = normal scheduling) [-]', int_range=(0, 99)),
+    Setting('uplift_tau', _UPLIFT.tau, 'time constant of the pneumatic uplift\'s first-order '
+            'lag, for commanded uplift (ActuatorCommand.uplift) [s]',
+            float_range=(1e-3, 100.0)),
+    Setting('uplift_min', _UPLIFT.p_min, 'lowest commanded uplift force [N]',
+            float_range=(0.0, 1e6)),
+    Setting('uplift_max', _UPLIFT.p_max, 'highest commanded uplift force [N]',
+            float_range=(0.0, 1e6)),
     Setting('command_publishers', -1, 'number of /pantograph/command publishers of the run '
             '(panto run sets 0 or 1): a command in a run without controller, or two different '
             'commands for one step, are cross-talk and stop the run; -1 = any [-]',

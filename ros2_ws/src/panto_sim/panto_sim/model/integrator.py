@@ -23,7 +23,6 @@ from panto_sim.model._generated import PARAM_NAMES
 from panto_sim.model.params import PantographParameters
 from panto_sim.model.reference import PantographModel, support_motion
 
-
 #: Index of the uplift force p1 in the kernel parameter vector (per-step uplift input).
 _P1_INDEX = PARAM_NAMES.index('p1')
 

@@ -104,7 +104,8 @@ class SimulatorNode(Node):
                               msg.s_dot_half, msg.s_end, msg.s_dot_end)
 
     def _on_command(self, msg: ActuatorCommand):
-        self.plant.on_command(step_of_stamp(stamp_ns(msg.header), self.params.dt), msg.force)
+        self.plant.on_command(step_of_stamp(stamp_ns(msg.header), self.params.dt), msg.force,
+                              msg.uplift)
 
     # -- PlantIO
     def spin_once(self, timeout):
