@@ -238,3 +238,16 @@ def test_a_recorded_run_describes_itself_in_one_metadata_record(tmp_path):
     assert records[0].metadata['feedforward_sha256'] == hashlib.sha256(shipped).hexdigest()
     assert attachments[os.path.basename(reference_feedforward_file())] == shipped
     assert 'commands used 50 missed 0' in result.stdout
+
+
+@pytest.mark.unit
+def test_the_mpc_gets_its_model_file_and_the_catenary_previews_its_horizon():
+    from panto_control.mpc.config import load_config
+
+    config = load_config()
+    cfg = RunConfig(controller='mpc', dt=0.001, model_params_file='model.yaml')
+    catenary, mpc, simulator = node_graph(cfg)
+    horizon_steps = round(config.length / cfg.dt)
+    assert catenary.parameters['lookahead'] == mpc.parameters['lookahead'] > horizon_steps
+    assert mpc.parameters['model_params'] == os.path.abspath('model.yaml')
+    assert 'model_params' not in simulator.parameters        # the plant keeps its own file

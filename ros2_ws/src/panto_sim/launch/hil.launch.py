@@ -31,6 +31,8 @@ ARGUMENTS = {
                     'panto_sim/config/pantograph.yaml'),
     'feedforward_file': ('feedforward_file', str, '', 'feedforward t,u file; empty: the '
                          'shipped reference'),
+    'model_params': ('model_params_file', str, '', 'model file of the model-based '
+                     'controllers (mpc); empty: the reference set'),
     'record': ('record_dir', str, '', 'directory for the MCAP recording; empty: none'),
     'name': ('record_name', str, '', 'recording name without .mcap; empty: by date'),
     'rtf': ('real_time_factor', float, '1.0', 'realtime mode: real-time factor'),

@@ -58,5 +58,15 @@ def _mpc_parameters(cfg) -> dict:
     return parameters
 
 
+def _mpc_preview(cfg) -> float:
+    """The support preview the MPC uses [s]: its horizon, one control interval and the
+    realtime lead (config/mpc.yaml)."""
+    from panto_control.mpc.config import load_config
+
+    config = load_config()
+    lead = MPC_REALTIME_LEAD if cfg.mode == 'realtime' else config.lead_steps
+    return config.length + config.control_dt + lead * (cfg.dt or 0.0)
+
+
 MPC = ControllerSpec(name='mpc', package='panto_control', executable='mpc', clock_driven=True,
-                     parameters=_mpc_parameters)
+                     parameters=_mpc_parameters, preview=_mpc_preview)

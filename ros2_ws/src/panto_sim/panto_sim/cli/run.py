@@ -27,6 +27,9 @@ def register(subparsers):
     add_grid(parser)
     add_params(parser)
     add_feedforward(parser)
+    parser.add_argument('--model-params', metavar='FILE', default=None,
+                        help='parameter file of the model-based controllers\' own model '
+                             '(mpc; default: the reference set); --params is the plant\'s')
     parser.add_argument('--record', metavar='DIR', default=None,
                         help='record the run to DIR/<name>.mcap')
     parser.add_argument('--name', default=None, help='recording name without .mcap '
@@ -66,7 +69,8 @@ def config_from_args(args):
                      timeout_policy=args.timeout_policy,
                      command_timeout=args.command_timeout,
                      startup_timeout=args.startup_timeout,
-                     domain_id=args.domain_id, network=args.network)
+                     domain_id=args.domain_id, network=args.network,
+                     model_params_file=args.model_params)
 
 
 def validate(cfg):
@@ -77,6 +81,8 @@ def validate(cfg):
 
     try:
         params = load_parameters(cfg.params_file, dt=cfg.dt, duration=cfg.duration)
+        if cfg.model_params_file:
+            load_parameters(cfg.model_params_file)        # the controllers' model: valid
         spec = controller_spec(cfg.controller)
         if spec is not None:
             spec.check(cfg, params)

@@ -11,6 +11,7 @@ Controllers come from the entry-point group :data:`CONTROLLER_GROUP`: a package 
 
 from __future__ import annotations
 
+import math
 import os
 import time
 from dataclasses import dataclass, field
@@ -47,6 +48,7 @@ class RunConfig:
     domain_id: int | None = None
     network: bool = False
     log_dir: str | None = None
+    model_params_file: str | None = None     # the model-based controllers' own model
     controller_parameters: dict = field(default_factory=dict)
     simulator_parameters: dict = field(default_factory=dict)
 
@@ -64,6 +66,8 @@ class ControllerSpec:
     recording carries (e.g. the feedforward file), or None; ``check(cfg, params)``: raises
     ValueError (one line) if the run cannot work with it, before any process starts.
     ``clock_driven``: it follows ``/clock`` (gets ``use_sim_time`` and ``lookahead``).
+    ``preview(cfg)``: the support preview it uses [s] (a predictive controller: its horizon);
+    the catenary then publishes that far ahead (the known line geometry ahead of a train).
     """
 
     name: str
@@ -73,6 +77,7 @@ class ControllerSpec:
     parameters: Callable = lambda cfg: {}
     attachment: Callable = lambda cfg: None
     check: Callable = lambda cfg, params: None
+    preview: Callable = lambda cfg: 0.0
 
 
 @dataclass
@@ -84,6 +89,22 @@ class NodeSpec:
     executable: str
     parameters: dict
     model_parameters: bool = True        # gets the model parameter file and dt/duration
+
+
+#: The catenary's largest lookahead [steps] (its parameter range).
+MAX_LOOKAHEAD = 1000
+
+
+def lookahead(cfg: RunConfig, spec: ControllerSpec | None) -> int:
+    """Steps the clock-driven peers publish ahead: the mode's, or a controller's preview."""
+    steps = LOOKAHEAD[cfg.mode]
+    preview = spec.preview(cfg) if spec is not None else 0.0
+    if preview > 0:
+        from panto_sim.model.params import load_parameters
+
+        dt = cfg.dt or load_parameters(cfg.params_file).dt
+        steps = max(steps, min(MAX_LOOKAHEAD, math.ceil(preview / dt - 1e-9) + 1))
+    return steps
 
 
 def controllers() -> dict:
@@ -125,7 +146,7 @@ def node_graph(cfg: RunConfig) -> list:
     if cfg.mode not in MODES:
         raise ValueError(f'mode must be one of {", ".join(MODES)}')
     spec = controller_spec(cfg.controller)
-    peers = {'use_sim_time': True, 'lookahead': LOOKAHEAD[cfg.mode]}
+    peers = {'use_sim_time': True, 'lookahead': lookahead(cfg, spec)}
     nodes = []
     recording = recording_path(cfg)
     if recording:
