@@ -26,7 +26,7 @@ FIELDS = {
                           'theta3_dot', 'x_dot', 'contact_force', 's', 's_dot', 'u',
                           'constraint_pos', 'constraint_vel'),
     '/contact_force': ('force',),
-    '/pantograph/command': ('force',),
+    '/pantograph/command': ('force', 'uplift'),     # uplift: NaN in older recordings
     '/catenary/support': ('s', 's_dot', 's_ddot', 'step_dt', 's_half', 's_dot_half', 's_end',
                           's_dot_end'),
 }
@@ -246,7 +246,7 @@ class Run:
                 has_step = hasattr(msg, 'step')
             steps.append(msg.step if has_step else len(steps))
             for column, name in zip(columns, fields):
-                column.append(getattr(msg, name))
+                column.append(getattr(msg, name, float('nan')))
         out = {'t': np.asarray(t, dtype=float), 'step': np.asarray(steps, dtype=np.int64)}
         for column, name in zip(columns, fields):
             out[name] = np.asarray(column, dtype=float)
