@@ -95,3 +95,20 @@ def test_a_numerical_failure_exits_1_naming_step_and_time(tmp_path):
 def test_an_unknown_controller_is_refused_by_argparse():
     result = panto('run', '--controller', 'magic')
     assert result.returncode == 2 and "invalid choice: 'magic'" in result.stderr
+
+
+def test_a_feedforward_file_with_a_utf8_bom_is_read(tmp_path):
+    """Spreadsheets write a UTF-8 byte-order mark; the file is the same file without it."""
+    import numpy as np
+
+    from panto_sim.formats.feedforward import Feedforward, read_feedforward
+
+    plain = tmp_path / 'u.csv'
+    Feedforward(dt=0.02, u=np.linspace(-5.0, 5.0, 7)).write(str(plain))
+    bom = tmp_path / 'u_bom.csv'
+    bom.write_bytes(b'\xef\xbb\xbf' + plain.read_bytes())
+    a, b = read_feedforward(str(plain)), read_feedforward(str(bom))
+    assert np.array_equal(a.u, b.u) and a.dt == b.dt
+    hand = tmp_path / 'hand.csv'
+    hand.write_bytes(b'\xef\xbb\xbft,u\n0,1.5\n0.02,2.5\n')
+    assert read_feedforward(str(hand)).u.tolist() == [1.5, 2.5]

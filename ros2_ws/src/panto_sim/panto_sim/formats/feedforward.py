@@ -112,7 +112,7 @@ class Feedforward:
 def read_feedforward(path: str) -> Feedforward:
     """Load and validate a feedforward file; FeedforwardFileError with the reason if bad."""
     try:
-        with open(path, encoding='utf-8') as stream:
+        with open(path, encoding='utf-8-sig') as stream:     # a BOM (spreadsheets) is fine
             lines = stream.read().splitlines()
     except FileNotFoundError:
         raise FeedforwardFileError(f'feedforward file {path!r} does not exist') from None

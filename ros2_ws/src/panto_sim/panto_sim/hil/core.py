@@ -17,6 +17,9 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field
+from typing import Protocol
+
+import numpy as np
 
 #: Timeout policies of lockstep mode (parameter ``timeout_policy``).
 POLICY_HOLD = 'hold'      # keep the last valid command / support sample and go on
@@ -118,8 +121,6 @@ class StepBuffer:
 
 def saturate(u, u_max: float):
     """The saturation rule of every path (node, simulate, resimulate): u clipped to +-u_max."""
-    import numpy as np
-
     return np.clip(u, -u_max, u_max)
 
 
@@ -181,15 +182,11 @@ class RunStats:
         self.max_constraint_vel = max(self.max_constraint_vel, constraint_vel)
 
     def __post_init__(self):
-        import numpy as np
-
         self.lateness = np.zeros(self.steps + 1) if self.steps >= 0 else None
         self._late_count = 0
 
     def lateness_percentiles(self) -> str:
         """'lateness p50 a p99 b p99.9 c ms' over the recorded steps."""
-        import numpy as np
-
         late = self.lateness[:self._late_count] * 1e3
         if late.size == 0:
             return 'no lateness recorded'
@@ -214,3 +211,33 @@ class RunStats:
         elapsed = now - self.wall_start
         rtf = self.steps_done * self.dt / elapsed if elapsed > 0 else 0.0
         return rate, rtf
+
+
+class PlantIO(Protocol):
+    """What the plant loop needs from its transport (the simulator node implements it)."""
+
+    stop_requested: str | None
+
+    def spin_once(self, timeout: float) -> None: ...           # deliver pending inputs
+    def publish_clock(self, k: int) -> None: ...
+    def publish_force(self, k: int, force: float) -> None: ...
+    def publish_state(self, k, z, force, s, s_dot, u, violation) -> None: ...
+    def publish_diagnostics(self, k: int, level: int, message: str, values: dict) -> None: ...
+    def publish_run_info(self, info: dict) -> None: ...
+    def input_publishers(self, what: str) -> list: ...  # node names; 'support', 'command'
+    def state_subscribers(self) -> int: ...
+    def hold(self, k: int) -> None: ...          # lockstep: wait while a recorder is behind
+    def log(self, level: str, text: str) -> None: ...         # 'info', 'warn', 'error'
+
+
+def same_input(a, b) -> bool:
+    """Whether two input values (a float, or (s3, sd3) arrays) are equal."""
+    if isinstance(a, tuple):
+        return all(np.array_equal(x, y) for x, y in zip(a, b))
+    return a == b
+
+
+def taylor_stages(s, s_dot, s_ddot, dt):
+    """Stage samples (s3, sd3) from one sample by second-order Taylor expansion."""
+    h = np.array([0.0, 0.5 * dt, dt])
+    return s + s_dot * h + 0.5 * s_ddot * h ** 2, s_dot + s_ddot * h

@@ -19,13 +19,22 @@ from __future__ import annotations
 
 import gc
 import time
-from typing import Protocol
 
 import numpy as np
 
-from panto_sim.hil.core import POLICY_HOLD, POLICY_STOP, CommandGate, RunStats, StepBuffer
-from panto_sim.hil.realtime import make_realtime
+from panto_sim.hil.core import (
+    POLICY_HOLD,
+    POLICY_STOP,
+    CommandGate,
+    PlantIO,
+    RunStats,
+    StepBuffer,
+    same_input,
+    taylor_stages,
+)
+from panto_sim.hil.realtime import make_realtime, pace
 from panto_sim.hil.settings import PlantSettings
+from panto_sim.hil.status import input_report, status_values
 from panto_sim.model.integrator import Integrator, SimulationError
 from panto_sim.model.uplift import UpliftInput, UpliftParameters
 
@@ -48,36 +57,6 @@ class RunStopped(RuntimeError):
 
 class RunInterrupted(Exception):
     """SIGINT/SIGTERM arrived: the run ends cleanly after the current step."""
-
-
-class PlantIO(Protocol):
-    """What the plant loop needs from its transport (the simulator node implements it)."""
-
-    stop_requested: str | None
-
-    def spin_once(self, timeout: float) -> None: ...           # deliver pending inputs
-    def publish_clock(self, k: int) -> None: ...
-    def publish_force(self, k: int, force: float) -> None: ...
-    def publish_state(self, k, z, force, s, s_dot, u, violation) -> None: ...
-    def publish_diagnostics(self, k: int, level: int, message: str, values: dict) -> None: ...
-    def publish_run_info(self, info: dict) -> None: ...
-    def input_publishers(self, what: str) -> list: ...  # node names; 'support', 'command'
-    def state_subscribers(self) -> int: ...
-    def hold(self, k: int) -> None: ...          # lockstep: wait while a recorder is behind
-    def log(self, level: str, text: str) -> None: ...         # 'info', 'warn', 'error'
-
-
-def _same(a, b) -> bool:
-    """Whether two input values (a float, or (s3, sd3) arrays) are equal."""
-    if isinstance(a, tuple):
-        return all(np.array_equal(x, y) for x, y in zip(a, b))
-    return a == b
-
-
-def taylor_stages(s, s_dot, s_ddot, dt):
-    """Stage samples (s3, sd3) from one sample by second-order Taylor expansion."""
-    h = np.array([0.0, 0.5 * dt, dt])
-    return s + s_dot * h + 0.5 * s_ddot * h ** 2, s_dot + s_ddot * h
 
 
 class Plant:
@@ -273,7 +252,7 @@ class Plant:
         else:
             pending = buffer.items.get(step)
             if pending is None or pending is REJECTED or value is REJECTED or \
-                    _same(pending, value):
+                    same_input(pending, value):
                 return False
             reason = f'two different {what} values for step {step}'
         self.crosstalk = self.crosstalk or (f'cross-talk: {reason}: another run or tool '
@@ -290,35 +269,11 @@ class Plant:
 
     def stats_values(self, k: int) -> dict:
         """The counters and timing of the run (totals), for diagnostics and the report."""
-        rate, rtf = self.stats.rates()
-        st, gate = self.stats, self.gate
-        values = {
-            'mode': self.settings.mode, 'step': k, 'sim_time_s': f'{k * self.dt:.6f}',
-            'steps_total': self.steps, 'step_rate_hz': f'{rate:.1f}',
-            'real_time_factor': f'{rtf:.3f}',
-            'max_constraint_pos_m': f'{st.max_constraint_pos:.3e}',
-            'max_constraint_vel_mps': f'{st.max_constraint_vel:.3e}',
-            'commands_received': self.commands.received, 'commands_used': st.commands_used,
-            'commands_missed': st.commands_missed, 'commands_stale': self.commands.stale,
-            'commands_rejected_nonfinite': gate.rejected_nonfinite,
-            'commands_rejected_limit': gate.rejected_limit, 'commands_saturated': gate.saturated,
-            'support_received': self.support.received, 'support_missed': st.support_missed,
-            'support_taylor': st.support_taylor, 'clock_retriggers': st.retriggers,
-            'timeout_policy': self.settings.timeout_policy,
-        }
-        if self.settings.mode == 'realtime':
-            values.update({'deadline_misses': st.deadline_misses,
-                           'max_lateness_ms': f'{st.max_lateness * 1e3:.3f}',
-                           'last_lateness_ms': f'{st.last_lateness * 1e3:.3f}'})
-        return values
+        return status_values(self, k)
 
     def input_report(self) -> str:
         """One line: what became of the inputs (printed at the end of every run)."""
-        st, gate = self.stats, self.gate
-        return (f'input report: commands used {st.commands_used} missed {st.commands_missed} '
-                f'rejected {gate.rejected_nonfinite + gate.rejected_limit} saturated '
-                f'{gate.saturated} stale {self.commands.stale}; support missed '
-                f'{st.support_missed} taylor {st.support_taylor}')
+        return input_report(self)
 
     def run_info(self) -> dict:
         """The run description published (latched) before the first step."""
@@ -359,14 +314,7 @@ class Plant:
 
     def pace(self, deadline: float) -> None:
         """Realtime: process input callbacks until the wall-clock deadline."""
-        while True:
-            remaining = deadline - time.perf_counter()
-            if remaining <= 0:
-                return
-            if remaining > SPIN_MARGIN:          # capped: signals are handled between calls
-                self.io.spin_once(min(remaining - SPIN_MARGIN, 0.05))
-            else:
-                self.io.spin_once(0.0)
+        pace(self.io, deadline, SPIN_MARGIN)
 
     def run(self) -> int:
         """Execute the whole run; returns the exit code (0 done or interrupted, 1 failed)."""

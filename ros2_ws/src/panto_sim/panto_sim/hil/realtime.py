@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import ctypes
 import os
+import time
 
 MCL_CURRENT, MCL_FUTURE = 1, 2
 
@@ -42,3 +43,16 @@ def make_realtime(priority: int) -> list:
     except (OSError, AttributeError) as exc:
         problems.append(f'mlockall: {exc}')
     return problems
+
+
+def pace(io, deadline: float, margin: float) -> None:
+    """Process input callbacks (``io.spin_once``) until the wall-clock ``deadline``
+    (perf_counter [s]); the last ``margin`` [s] spins without sleeping."""
+    while True:
+        remaining = deadline - time.perf_counter()
+        if remaining <= 0:
+            return
+        if remaining > margin:               # capped: signals are handled between calls
+            io.spin_once(min(remaining - margin, 0.05))
+        else:
+            io.spin_once(0.0)
