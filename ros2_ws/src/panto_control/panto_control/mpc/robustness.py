@@ -26,6 +26,8 @@ COLUMNS = ('case', 'controller', 'std_continuous', 'mean', 'reduction_pct', 'max
            'contact_loss_pct', 'record', 'uncontrolled_std')
 DEFAULT_CONTROLLERS = ('none', 'feedforward', 'pid', 'mpc')
 CASE_KEYS = ('name', 'scale', 'set', 'noise_std', 'delay_steps')
+#: Lowest reduction drawn [%] (an unstable controller would flatten every other bar).
+PLOT_FLOOR = -60.0
 
 
 class CasesError(ValueError):
@@ -192,7 +194,13 @@ def write_plot(rows, controllers, path: str) -> None:
         top.bar(x + (i - (len(controllers) - 1) / 2) * width, red, width, label=name)
         bottom.bar(x + (i - (len(controllers) - 1) / 2) * width, off, width, label=name)
     top.set_ylabel('std reduction [%]')
-    top.set_ylim(min(0.0, np.nanmin([r['reduction_pct'] for r in rows]) - 5), 100)
+    low = max(PLOT_FLOOR, min(0.0, np.nanmin([r['reduction_pct'] for r in rows]) - 5))
+    top.set_ylim(low, 100)
+    for row in rows:                     # bars below the floor: their value as text
+        if row['reduction_pct'] < low and row['controller'] in controllers:
+            i = controllers.index(row['controller'])
+            top.text(cases.index(row['case']) + (i - (len(controllers) - 1) / 2) * width,
+                     low + 2, f'{row["reduction_pct"]:.0f}', ha='center', fontsize=7)
     top.axhline(90.0, color='grey', lw=0.8, ls='--')
     top.legend(ncol=len(controllers), fontsize=8)
     top.set_title('contact force over the continuous record, each plant vs. itself '
