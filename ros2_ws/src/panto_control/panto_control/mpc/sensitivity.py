@@ -39,6 +39,7 @@ _kkt_residual_jacobian = _jit(gen.kkt_residual_jacobian)
 _contact_force = kernels.contact_force
 _contact_force_gradient = ocp_sensitivities.contact_force_gradient
 _projection_jacobian = ocp_sensitivities.projection_jacobian
+_cholesky4 = kernels.cholesky4
 
 
 # ---------------------------------------------------------------------------- KKT solve
@@ -51,17 +52,8 @@ def _kkt_solve(M, A, R, X, Lc, B):
     mu = S^-1 (A y - r_b). ``Lc`` (4, 4) and ``B`` (4, 2) are work arrays (no allocation:
     this runs 4 times per integration step). Returns False if M is not positive definite.
     """
-    for i in range(4):
-        for j in range(i + 1):
-            acc = M[i, j]
-            for k in range(j):
-                acc -= Lc[i, k] * Lc[j, k]
-            if i == j:
-                if acc <= 0.0:
-                    return False
-                Lc[i, i] = np.sqrt(acc)
-            else:
-                Lc[i, j] = acc / Lc[j, j]
+    if not _cholesky4(M, Lc):                    # the simulator's factorization
+        return False
     for j in range(2):
         _chol_solve_column(Lc, A, j, B, j, True)
     s00 = s01 = s10 = s11 = 0.0

@@ -65,6 +65,9 @@ def _cholesky4(M, Lc):
     return True
 
 
+cholesky4 = _cholesky4      # for other kernels (the MPC's KKT solve)
+
+
 @_jit
 def _chol_solve4(Lc, rhs, out):
     y = np.empty(4)
