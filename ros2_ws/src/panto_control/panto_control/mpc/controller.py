@@ -209,12 +209,14 @@ class MpcController:
 
     def _predict(self, z, start: int, stop: int) -> np.ndarray:
         """The model's state at plant step ``stop`` from z at ``start`` under the commands."""
-        for k in range(start, stop):
+        if stop <= start:
+            return z
+        d = self.offset_free.inputs.predict(self.plant_dt * np.arange(start, stop))
+        for i, k in enumerate(range(start, stop)):
             u, p1, _ = self.commands.get(k, (0.0, None, None))
             s3, sd3 = self.support.plant_stages(k)
-            t = k * self.plant_dt
-            z = self.predictor.step(z, self.offset_free.model_u(u, t), s3, sd3, k,
-                                    p1=self.offset_free.model_p1(p1, t))
+            base = self.params.p1 if p1 is None else p1
+            z = self.predictor.step(z, u + d[i, 1], s3, sd3, k, p1=base + d[i, 0])
         return z
 
     def _horizon_steps(self, b: int) -> tuple:

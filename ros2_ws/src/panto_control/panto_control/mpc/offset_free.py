@@ -111,15 +111,6 @@ class OffsetFree:
         d = self.inputs.predict(np.atleast_1d(times))
         return d[:, 0], d[:, 1]
 
-    def model_p1(self, p1_step, t: float) -> float:
-        """The model's p1 over the plant step at t whose uplift-model value is ``p1_step``."""
-        base = self.params.p1 if p1_step is None else p1_step
-        return base + float(self.inputs.value(t)[0])
-
-    def model_u(self, u: float, t: float) -> float:
-        """The model's input for the command u over the plant step at t [N]."""
-        return u + float(self.inputs.value(t)[1])
-
     def observe_state(self, j, states, commands, support, force=math.nan) -> None:
         """Update the estimates with the measured state z_j (and its reported F_j)."""
         z = states[j]

@@ -43,13 +43,12 @@ _projection_jacobian = ocp_sensitivities.projection_jacobian
 
 # ---------------------------------------------------------------------------- KKT solve
 @_jit
-def _kkt_solve(M, A, R, X, Lc, B):
-    """Solve [[M, A^T], [A, 0]] X = R for the columns of R (6, m) into X (6, m).
+def _kkt_factor(M, A, Lc, B, S):
+    """Factor K = [[M, A^T], [A, 0]] for :func:`_kkt_solve` (once per state).
 
-    Cholesky factor Lc of the SPD mass matrix M (4x4) and the Schur complement
-    S = A M^-1 A^T (2x2): x_q = y - B mu with y = M^-1 r_q, B = M^-1 A^T (4, 2),
-    mu = S^-1 (A y - r_b). ``Lc`` (4, 4) and ``B`` (4, 2) are work arrays (no allocation:
-    this runs 4 times per integration step). Returns False if M is not positive definite.
+    Cholesky factor Lc of the SPD mass matrix M (4x4), B = M^-1 A^T (4, 2) and the Schur
+    complement S = A M^-1 A^T (flat (4,): s00, s01, s10, s11), into the work arrays.
+    Returns False if M is not positive definite.
     """
     for i in range(4):
         for j in range(i + 1):
@@ -64,12 +63,23 @@ def _kkt_solve(M, A, R, X, Lc, B):
                 Lc[i, j] = acc / Lc[j, j]
     for j in range(2):
         _chol_solve_column(Lc, A, j, B, j, True)
-    s00 = s01 = s10 = s11 = 0.0
-    for i in range(4):
-        s00 += A[0, i] * B[i, 0]
-        s01 += A[0, i] * B[i, 1]
-        s10 += A[1, i] * B[i, 0]
-        s11 += A[1, i] * B[i, 1]
+    for r in range(2):
+        for c in range(2):
+            acc = 0.0
+            for i in range(4):
+                acc += A[r, i] * B[i, c]
+            S[2 * r + c] = acc
+    return True
+
+
+@_jit
+def _kkt_solve(A, Lc, B, S, R, X):
+    """Solve K X = R for the columns of R (6, m) into X (6, m) with a :func:`_kkt_factor`.
+
+    x_q = y - B mu with y = M^-1 r_q and mu = S^-1 (A y - r_b) (the Udwadia-Kalaba structure
+    of eqs. 51-56); no allocation: this runs 8 times per integration step.
+    """
+    s00, s01, s10, s11 = S[0], S[1], S[2], S[3]
     det = s00 * s11 - s01 * s10
     for c in range(R.shape[1]):
         _chol_solve_column(Lc, R, c, X, c, False)          # y = M^-1 r_q into X[:4, c]
@@ -84,7 +94,6 @@ def _kkt_solve(M, A, R, X, Lc, B):
             X[i, c] -= B[i, 0] * mu0 + B[i, 1] * mu1
         X[4, c] = mu0
         X[5, c] = mu1
-    return True
 
 
 @_jit
@@ -111,32 +120,34 @@ def state_jacobian_lower(P, z, u, s, sd, Na, work):
     state_function_jacobian`, with the structured solve. ``work`` is a :func:`workspace`.
     Returns False if M is not SPD.
     """
-    M, Q, A, b, Lc, B, R1, W1, Rz, Ru, Rs, Rall, D = work
+    M, Q, A, b, Lc, B, S, R1, W1, Rz, Ru, Rs, Rall, D = work
     _dynamics_terms(P, z, s, sd, u, M, Q, A, b)
+    if not _kkt_factor(M, A, Lc, B, S):
+        return False
     for i in range(4):
         R1[i, 0] = Q[i]
     R1[4, 0] = b[0]
     R1[5, 0] = b[1]
-    if not _kkt_solve(M, A, R1, W1, Lc, B):
-        return False
+    _kkt_solve(A, Lc, B, S, R1, W1)
     _kkt_residual_jacobian(P, z, W1[:, 0], s, sd, u, Rz, Ru, Rs)
     for i in range(6):
         for j in range(8):
             Rall[i, j] = -Rz[i, j]
         Rall[i, 8] = -Ru[i]
-    ok = _kkt_solve(M, A, Rall, D, Lc, B)
+    _kkt_solve(A, Lc, B, S, Rall, D)
     for i in range(4):
         for j in range(9):
             Na[i, j] = D[i, j]
-    return ok
+    return True
 
 
 @_jit
 def workspace():
     """Work arrays of :func:`state_jacobian_lower` (allocated once per sweep)."""
     return (np.empty((4, 4)), np.empty(4), np.empty((2, 4)), np.empty(2), np.zeros((4, 4)),
-            np.empty((4, 2)), np.empty((6, 1)), np.empty((6, 1)), np.empty((6, 8)),
-            np.empty(6), np.empty((6, 2)), np.empty((6, 9)), np.empty((6, 9)))
+            np.empty((4, 2)), np.empty(4), np.empty((6, 1)), np.empty((6, 1)),
+            np.empty((6, 8)), np.empty(6), np.empty((6, 2)), np.empty((6, 9)),
+            np.empty((6, 9)))
 
 
 @_jit
