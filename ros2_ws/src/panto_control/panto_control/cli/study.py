@@ -20,7 +20,11 @@ from panto_sim.cli.common import CliError
 NAME = 'study'
 ORDER = 10
 HELP = 'run the paper\'s study end to end: uncontrolled vs optimal feedforward (main job)'
-STAGES = ('uncontrolled run', 'controlled run', 'Rerun .rrd', 'report')
+STAGES = ('uncontrolled run', 'controlled run', 'Rerun .rrd', 'report', 'robustness')
+#: The robustness section: feedforward vs MPC on the default mismatch set, offline, on a
+#: shorter and coarser run than `panto robustness` (the full table: docs/mpc.md).
+ROBUSTNESS_RUN = {'dt': 0.002, 'duration': 4.0}
+ROBUSTNESS_CONTROLLERS = ('feedforward', 'mpc')
 
 
 def register(subparsers):
@@ -31,6 +35,9 @@ def register(subparsers):
                         help='ROS 2 parameter file (default: the reference set)')
     parser.add_argument('--feedforward', metavar='FILE', default=None,
                         help='feedforward CSV (default: the shipped reference)')
+    parser.add_argument('--no-robustness', action='store_true',
+                        help='leave out the robustness section (feedforward vs MPC on the '
+                             'default mismatch set, offline)')
     parser.add_argument('--optimize', action='store_true',
                         help='compute the optimal feedforward first (scripts/panto optimize)')
     parser.set_defaults(func=run)
@@ -101,6 +108,24 @@ def report_lines(recordings: dict, forces: dict, params) -> list:
     return lines
 
 
+def robustness_lines(csv_path) -> list:
+    """The feedforward and the MPC on the plants of the default mismatch set (the closed
+    loop of `panto robustness`, continuous record); writes the rows to ``csv_path``."""
+    from panto_control.mpc.robustness import load_cases, run_case, table_lines, write_csv
+    from panto_sim.model.params import load_parameters
+
+    cases, _ = load_cases()
+    reference = load_parameters()
+    rows = [run_case(case, reference, reference, name, ROBUSTNESS_RUN,
+                     {'config': ''} if name == 'mpc' else {})
+            for case in cases for name in ROBUSTNESS_CONTROLLERS]
+    write_csv(rows, csv_path)
+    return [f'Robustness: the controllers\' model is the reference set, the plant is not '
+            f'({ROBUSTNESS_RUN["duration"]:g} s at a {ROBUSTNESS_RUN["dt"] * 1e3:g} ms plant '
+            f'step; `panto robustness` for the full 10 s table)'] + \
+        table_lines(rows, ROBUSTNESS_CONTROLLERS)
+
+
 def study_grid(feedforward, params):
     """(parameters, dt) of the study's runs: the simulator integrates on the step the
     feedforward was optimized for (its ``integration_dt``; else the parameter file's dt),
@@ -128,7 +153,7 @@ def run(args):
     os.makedirs(out_dir, exist_ok=True)
     try:
         params = load_parameters(args.params)
-        progress = _Progress(len(STAGES) + (1 if args.optimize else 0))
+        progress = _Progress(len(STAGES) - args.no_robustness + args.optimize)
         feedforward = args.feedforward
         if args.optimize:
             progress.stage('optimal feedforward (adjoint nonlinear CG)')
@@ -163,10 +188,16 @@ def run(args):
     lines = report_lines(recordings, forces, params)
     plots = write_plots(os.path.join(out_dir, 'study'),
                         [(name, f['t'], f['force']) for name, f in forces.items()])
+    progress.done()
+    if not args.no_robustness:
+        progress.stage(f'robustness: {" vs ".join(ROBUSTNESS_CONTROLLERS)} on the default '
+                       f'mismatch set ({ROBUSTNESS_RUN["duration"]:g} s at '
+                       f'{ROBUSTNESS_RUN["dt"] * 1e3:g} ms, offline)')
+        lines += [''] + robustness_lines(os.path.join(out_dir, 'robustness.csv'))
+        progress.done('robustness.csv')
     report = '\n'.join(lines)
     with open(os.path.join(out_dir, 'report.txt'), 'w', encoding='utf-8') as stream:
         stream.write(report + '\n')
-    progress.done()
     print()
     print(report)
     print()
