@@ -163,8 +163,11 @@ class MpcController:
 
         The one sequence of calls both the offline loop and the node make.
         """
-        k = meas.step
         self.observe(meas)
+        return self.plans_due(meas.step)
+
+    def plans_due(self, k: int) -> list:
+        """The plans due once step k is observed; the newly fixed [(step, Command), ...]."""
         boundaries = []
         b = self.boundary_after(k)
         if b is not None:
@@ -254,14 +257,23 @@ class MpcController:
         return self._commit(b, u, uplift)
 
     def fallback(self, b: int) -> list:
-        """The Commands of boundary b from the shifted previous plan (no solve, no state).
+        """The Commands of boundary b from the shifted previous plan (no solve).
 
-        What the node publishes before solving in realtime runs; the uplift command is the
-        one of the previous interval.
+        What the node publishes when the solve of b misses its deadline; the uplift command
+        is the one the plan of b decides (the same data, so the same value). Call it after
+        observing the step that makes b due and before planning b.
         """
         u = float(self._shifted(1)[0])
-        return [Command(u=u, uplift=self.offset_free.target)
-                for _ in range(b, self._interval_end(b))]
+        uplift = self.offset_free.decide(b)
+        return [Command(u=u, uplift=uplift) for _ in range(b, self._interval_end(b))]
+
+    def adopt(self, b: int, commands) -> None:
+        """The node published ``commands`` (a :meth:`fallback`) for the interval from b:
+        they become the controller's record of what the plant got (an overrun)."""
+        for k, command in zip(range(b, self._interval_end(b)), commands):
+            _, p1, uplift = self.commands[k]
+            self.commands[k] = (command.u, p1, uplift)
+        self.stats.overruns += 1
 
     def _shifted(self, m: int) -> np.ndarray:
         """The previous solution shifted by one interval (last value repeated), length m."""

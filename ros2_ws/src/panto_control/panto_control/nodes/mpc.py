@@ -23,6 +23,7 @@ simulator keeps the newest command of a step, so a late solve leaves the fallbac
 
 from __future__ import annotations
 
+import concurrent.futures
 import sys
 
 import numpy as np
@@ -48,6 +49,9 @@ from panto_sim.ros.qos import (
 SETTING_NAMES = ('config_file', 'model_params', 'control_dt', 'horizon', 'substeps',
                  'lead_steps', 'state_gain', 'max_iter', 'deadline', 'support_mode',
                  'uplift_enabled', 'lookahead', 'realtime_fallback')
+#: Interpreter thread switch interval in realtime runs [s] (the default 5 ms would let the
+#: solver's Python parts hold the deadline back).
+SWITCH_INTERVAL = 0.0005
 STATE_FIELDS = ('theta1', 'theta2', 'theta3', 'x', 'theta1_dot', 'theta2_dot',
                 'theta3_dot', 'x_dot')
 
@@ -95,9 +99,9 @@ class MpcNode(Node):
         self.lookahead = declare(self, 'lookahead', 10, 'support preview used [plant '
                                  'steps]: the catenary\'s lookahead', read_only=True,
                                  int_range=(0, 100000))
-        self.realtime_fallback = declare(self, 'realtime_fallback', False, 'publish the '
-                                         'shifted previous plan before each solve',
-                                         read_only=True)
+        self.realtime_fallback = declare(self, 'realtime_fallback', False, 'solve in a '
+                                         'worker; publish the shifted previous plan when '
+                                         'a solve misses the deadline', read_only=True)
         check_unknown(self, SETTING_NAMES)
         if self.realtime_fallback and config.deadline == 0.0:      # the lead's budget
             config = config.replace(deadline=0.8 * (config.lead_steps - 1) * grid.dt)
@@ -105,6 +109,9 @@ class MpcNode(Node):
         self.dt, self.steps = grid.dt, grid.steps
         self.mpc = MpcController(model, config, self.dt, steps=self.steps)
         self._warm_up()
+        if self.realtime_fallback:      # numba kernels release the GIL; switch often
+            self.pool = concurrent.futures.ThreadPoolExecutor(max_workers=1)
+            sys.setswitchinterval(SWITCH_INTERVAL)
         self.forces, self.states, self.support = {}, {}, {}
         self.next_step = 0          # the next step to advance
         self.delivered = -1         # support samples handed to the controller up to here
@@ -161,12 +168,29 @@ class MpcNode(Node):
             meas = Measurement(step=k, force=self.forces.pop(k), state=state,
                                state_force=state_force)
             if self.realtime_fallback:
-                b = self.mpc.boundary_after(k)
-                if b is not None:
-                    fallback = self.mpc.fallback(b)
-                    self._publish(zip(range(b, b + len(fallback)), fallback))
-            self._publish(self.mpc.advance(meas))
+                self._advance_realtime(k, meas)
+            else:
+                self._publish(self.mpc.advance(meas))
             self.next_step = k + 1
+
+    def _advance_realtime(self, k: int, meas: Measurement):
+        """Observe, then plan in the worker: the shifted plan goes out at the deadline."""
+        self.mpc.observe(meas)
+        b = self.mpc.boundary_after(k)
+        if b is None:
+            self._publish(self.mpc.plans_due(k))
+            return
+        fallback = self.mpc.fallback(b)
+        future = self.pool.submit(self.mpc.plans_due, k)
+        try:
+            self._publish(future.result(timeout=self.mpc.config.deadline))
+        except concurrent.futures.TimeoutError:
+            self._publish(zip(range(b, b + len(fallback)), fallback))
+            overruns = self.mpc.stats.overruns
+            fixed = future.result()
+            if self.mpc.stats.overruns == overruns:      # the solve itself was in time
+                self.mpc.adopt(b, fallback)
+            self._publish((j, c) for j, c in fixed if not b <= j < b + len(fallback))
 
     def _publish(self, fixed):
         for k, command in fixed:
