@@ -354,7 +354,7 @@ def test_lockstep_mpc_runs_are_bit_identical_and_equal_the_offline_loop(spawn, t
                                         lookahead=lookahead, **grid),
                                stdout=logs['catenary'], stderr=logs['catenary']))
             peers.append(spawn(node_cmd('panto_control', 'mpc', use_sim_time=True,
-                                        lookahead=lookahead, uplift_enabled=False, **grid),
+                                        lookahead=lookahead, **grid),
                                stdout=logs['mpc'], stderr=logs['mpc']))
             simulator = spawn(node_cmd('panto_sim', 'simulator', wait_for_subscribers=1,
                                        expect_command=True, startup_timeout=120.0, **grid),
@@ -372,8 +372,8 @@ def test_lockstep_mpc_runs_are_bit_identical_and_equal_the_offline_loop(spawn, t
         runs.append((np.array([forces[k] for k in range(params.steps + 1)]),
                      np.array([states[k].u for k in range(params.steps)])))
     assert np.array_equal(runs[0][0], runs[1][0]) and np.array_equal(runs[0][1], runs[1][1])
-    config = write_config(tmp_path, uplift={'enabled': False})
-    loop, _ = closed_loop(params, REF, params.dt, params.duration, config,
-                          lookahead=lookahead)
+    loop, controller = closed_loop(params, REF, params.dt, params.duration, '',
+                                   lookahead=lookahead)
     assert np.abs(runs[0][0] - loop.force).max() <= 1e-9
     assert np.array_equal(runs[0][1], loop.u)
+    assert controller.mpc.offset_free.target is not None      # the uplift was commanded
