@@ -106,8 +106,19 @@ def main(argv=None):
 
     counts = {name: 0 for name in pubs}
 
+    from rclpy._rclpy_pybind11 import RCLError
+
     def publish(name, msg):
-        pubs[name].publish(msg)
+        """Publish; a keep-all writer whose subscribers have not acknowledged its history
+        refuses the sample after its blocking time: then wait and publish it again."""
+        for _ in range(600):
+            try:
+                pubs[name].publish(msg)
+                break
+            except RCLError:
+                time.sleep(0.05)
+        else:
+            raise RuntimeError(f'{name}: not published for 30 s (no subscriber takes it)')
         counts[name] += 1
 
     info = {'parameters': params.to_dict(), 'params_digest': params.digest(),
