@@ -164,4 +164,14 @@ def run_figures(run_file, force: dict):
         dt = float(np.median(np.diff(t))) if t.size > 1 else float('nan')
         return force_stats(force['force'], grid_phrase(dt)), None
     nodes = force_stats(force['force'], grid_phrase(params.dt))
+    if params.dt > CONTINUOUS_DT and commanded_uplift(run_file):
+        return nodes, None          # a re-simulation has no per-step p1: it would be wrong
     return nodes, recorded_run_record(run_file).stats
+
+
+def commanded_uplift(run_file) -> bool:
+    """Whether the run commanded the pneumatic uplift (ActuatorCommand.uplift > 0)."""
+    if not run_file.has('/pantograph/command'):
+        return False
+    uplift = run_file.series('/pantograph/command', ('uplift',))['uplift']
+    return bool(np.any(np.isfinite(uplift) & (uplift > 0)))
