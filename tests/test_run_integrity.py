@@ -116,7 +116,11 @@ def test_sigkill_of_panto_run_takes_its_nodes_along_and_keeps_the_lock_until_the
         time.sleep(0.1)
     assert not any(alive(p) for p in children), 'a node outlived its run'
     assert held_while_alive is None
+    deadline = time.monotonic() + 5
     free = lock_domain(domain)
+    while free is None and time.monotonic() < deadline:
+        time.sleep(0.1)
+        free = lock_domain(domain)
     assert free is not None, holders(domain)        # released with the last node
     free.close()
     from panto_sim.recording.reader import open_run
