@@ -45,14 +45,18 @@ def main(argv=None):
                         help='publishers with KEEP_ALL history (block instead of dropping)')
     args = parser.parse_args(argv)
 
+    from panto_sim.ros.node_main import use_fast_heartbeat
+
+    use_fast_heartbeat()            # as the node set's publishers (before rclpy.init)
     import rclpy
     from builtin_interfaces.msg import Time
     from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-    from panto_msgs.msg import ActuatorCommand, CatenaryState, ContactForce, PantographState
+    from rclpy.duration import Duration
     from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
     from rosgraph_msgs.msg import Clock
     from std_msgs.msg import String
 
+    from panto_msgs.msg import ActuatorCommand, CatenaryState, ContactForce, PantographState
     from panto_sim.model.integrator import Integrator, support_stages
     from panto_sim.model.params import load_parameters
 
@@ -102,8 +106,19 @@ def main(argv=None):
 
     counts = {name: 0 for name in pubs}
 
+    from rclpy._rclpy_pybind11 import RCLError
+
     def publish(name, msg):
-        pubs[name].publish(msg)
+        """Publish; a keep-all writer whose subscribers have not acknowledged its history
+        refuses the sample after its blocking time: then wait and publish it again."""
+        for _ in range(600):
+            try:
+                pubs[name].publish(msg)
+                break
+            except RCLError:
+                time.sleep(0.05)
+        else:
+            raise RuntimeError(f'{name}: not published for 30 s (no subscriber takes it)')
         counts[name] += 1
 
     info = {'parameters': params.to_dict(), 'params_digest': params.digest(),
@@ -161,10 +176,9 @@ def main(argv=None):
         if args.hold:
             while True:
                 rclpy.spin_once(node, timeout_sec=0.1)
-        else:
-            end = time.monotonic() + 1.0  # keep the writer alive for reliable delivery
-            while time.monotonic() < end:
-                rclpy.spin_once(node, timeout_sec=0.05)
+        else:                         # keep the writers alive until all is delivered
+            for publisher in pubs.values():
+                publisher.wait_for_all_acked(Duration(seconds=30.0))
     except KeyboardInterrupt:
         pass
     finally:

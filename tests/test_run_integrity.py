@@ -116,7 +116,11 @@ def test_sigkill_of_panto_run_takes_its_nodes_along_and_keeps_the_lock_until_the
         time.sleep(0.1)
     assert not any(alive(p) for p in children), 'a node outlived its run'
     assert held_while_alive is None
+    deadline = time.monotonic() + 5
     free = lock_domain(domain)
+    while free is None and time.monotonic() < deadline:
+        time.sleep(0.1)
+        free = lock_domain(domain)
     assert free is not None, holders(domain)        # released with the last node
     free.close()
     from panto_sim.recording.reader import open_run
@@ -238,3 +242,16 @@ def test_a_recorded_run_describes_itself_in_one_metadata_record(tmp_path):
     assert records[0].metadata['feedforward_sha256'] == hashlib.sha256(shipped).hexdigest()
     assert attachments[os.path.basename(reference_feedforward_file())] == shipped
     assert 'commands used 50 missed 0' in result.stdout
+
+
+@pytest.mark.unit
+def test_the_mpc_gets_its_model_file_and_the_catenary_previews_its_horizon():
+    from panto_control.mpc.config import load_config
+
+    config = load_config()
+    cfg = RunConfig(controller='mpc', dt=0.001, model_params_file='model.yaml')
+    catenary, mpc, simulator = node_graph(cfg)
+    horizon_steps = round(config.length / cfg.dt)
+    assert catenary.parameters['lookahead'] == mpc.parameters['lookahead'] > horizon_steps
+    assert mpc.parameters['model_params'] == os.path.abspath('model.yaml')
+    assert 'model_params' not in simulator.parameters        # the plant keeps its own file

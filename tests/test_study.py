@@ -18,16 +18,19 @@ from panto_sim.recording.reader import open_run
 @pytest.mark.slow
 def test_study_runs_the_paper_study_end_to_end(tmp_path):
     out = tmp_path / 'study'
-    result = subprocess.run([sys.executable, '-m', 'panto_sim.cli.main', 'study', '--out', str(out)],
-                            capture_output=True, text=True, timeout=600)
+    result = subprocess.run([sys.executable, '-m', 'panto_sim.cli.main', 'study', '--out',
+                             str(out)], capture_output=True, text=True, timeout=600)
     assert result.returncode == 0, result.stdout + result.stderr
     assert f'output folder: {out}' in result.stdout
     for name in ('uncontrolled.mcap', 'controlled.mcap', 'uncontrolled.rrd', 'controlled.rrd',
                  'comparison.rrd', 'report.txt', 'study_force.png', 'study_histogram.png'):
         assert (out / name).stat().st_size > 0, name
-    params = load_parameters()
+    from panto_control.cli.study import study_grid
     from panto_control.controllers.registry import reference_feedforward_file
-    u = read_feedforward(reference_feedforward_file()).u[:params.steps]
+    feedforward = read_feedforward(reference_feedforward_file())
+    params, dt = study_grid(feedforward, load_parameters())    # the file's integration step
+    assert dt == feedforward.metadata['integration_dt']
+    u = feedforward.held(params.dt, params.steps)
     expected = {'uncontrolled': simulate(params).contact_force,
                 'controlled': simulate(params, u=u).contact_force}
     for name, offline in expected.items():
