@@ -2,8 +2,10 @@
 # amplitude parameters are each uniform within +-20 % of the reference set and whose catenary
 # frequencies are uniform within +-5 % (a 5 % train-speed or span error), every plant run with
 # each controller. The controllers' model stays the reference set: the feedforward plays the
-# file optimized for it. Run:  scripts/panto sweep <this file> --out mismatch_mc
-# (200 x 3 cases of 10 s at 1 ms: about 4 min on 2 cores; add `- mpc` when it exists).
+# file optimized for it, the MPC (issue 13) predicts with it. Run:
+#   scripts/panto sweep <this file> --out mismatch_mc
+# (200 x 4 cases of 10 s at 1 ms; an mpc case costs about 12 s of one core, the others 0.2 s:
+# about 20 min on 2 free cores; drop `- mpc` for a 2-minute study).
 name: mismatch_monte_carlo
 base: default                  # plant: the reference panto_sim/config/pantograph.yaml
 model: default                 # the controllers' model
@@ -15,6 +17,7 @@ controllers:
   - none
   - feedforward                # the shipped feedforward_reference.csv, held on its 0.02 s grid
   - pid
+  - mpc                        # the receding-horizon controller, its default settings
 monte_carlo:
   seed: 13
   count: 200
