@@ -301,6 +301,23 @@ def test_realtime_holds_a_stale_command_and_counts_it(params):
     applied = np.array([u for _, _, u in io.states[:short.steps]])
     assert np.all(applied == 7.0)                  # zero-order hold, also when stale
     assert plant.stats.commands_missed == short.steps - 10 - 5   # fresh for 5 ms
+    # the last status sums the run up: degraded, although no diagnostics window was open
+    _, level, message, values = io.diagnostics[-1]
+    assert level == WARN and f'commands missed {short.steps - 15}' in message
+    assert values['commands_missed'] == short.steps - 15
+
+
+def test_last_status_of_a_clean_run_is_ok_and_of_an_interrupted_one_warn(params):
+    short = params.replace(duration=0.2)
+    plant, io = make_plant(short)
+    assert plant.run() == 0
+    assert io.diagnostics[-1][1:3] == (OK, 'run complete')
+    plant, io = make_plant(short)
+    original = io.publish_force
+    io.publish_force = lambda k, f: (original(k, f), k == 3 and setattr(
+        io, 'stop_requested', 'SIGINT'))
+    assert plant.run() == 0
+    assert io.diagnostics[-1][1] == WARN and 'SIGINT' in io.diagnostics[-1][2]
 
 
 def test_parameters_defaults_are_the_reference_file():

@@ -365,11 +365,18 @@ class Plant:
             f'{st.max_constraint_pos:.1e} m'))
 
     def _finish(self, k, code, message, level, log_level, text) -> int:
-        if level is not None:
-            self.level, self.message = level, message
+        """Log the end of the run and publish its last status: the run's summary."""
+        st = self.stats
+        if level is None:        # complete; degraded if it lost inputs, however late
+            missed = st.commands_missed or st.support_missed
+            level = WARN if missed else OK
+            message = (f'run complete with missing inputs: commands missed '
+                       f'{st.commands_missed}, support missed {st.support_missed}'
+                       if missed else 'run complete')
+        self.level, self.message, self._window = level, message, {}
         self.io.log(log_level, text)
         self.io.log('info', self.input_report())
-        self.diagnostics(k)
+        self.io.publish_diagnostics(k, level, message, self.stats_values(k))
         return code
 
     def _loop(self, realtime: bool) -> None:
