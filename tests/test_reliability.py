@@ -236,6 +236,47 @@ def feedforward_1ms(tmp_path):
     return str(path)
 
 
+def thread_scheduling(pid):
+    """{(policy, priority)} of every thread of process ``pid``, read by the kernel's ids."""
+    found = set()
+    for tid in os.listdir(f'/proc/{pid}/task'):
+        try:
+            tid = int(tid)
+            found.add((os.sched_getscheduler(tid), os.sched_getparam(tid).sched_priority))
+        except OSError:            # the thread ended meanwhile
+            pass
+    return found
+
+
+def test_realtime_priority_reaches_every_thread_of_the_plant_and_its_feeders(
+        spawn, tmp_path, feedforward_1ms):
+    """Simulator at SCHED_FIFO 20, catenary and controller at 19: every thread, the DDS
+    threads included (a starved feeder stalls the prioritized plant)."""
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(1))
+        os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+    except OSError:
+        pytest.skip('SCHED_FIFO not permitted here (needs root or CAP_SYS_NICE)')
+    simulator, procs, logs = start_run(spawn, tmp_path, 0.001, 5.0, controller='feedforward',
+                                       feedforward=feedforward_1ms, mode='realtime',
+                                       realtime_priority=20, wait_for_subscribers=0,
+                                       peer_params={'realtime_priority': 19})
+    expected = {simulator.pid: 20, procs['catenary'].pid: 19, procs['feedforward'].pid: 19}
+    seen = {}
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline and simulator.poll() is None:
+        for pid in expected:
+            if pid not in seen and (os.SCHED_FIFO, expected[pid]) in thread_scheduling(pid):
+                seen[pid] = thread_scheduling(pid)
+        if len(seen) == len(expected):
+            break
+        time.sleep(0.05)
+    assert set(seen) == set(expected), {name: log.read() for name, log in logs.items()}
+    for pid, priority in expected.items():
+        assert seen[pid] == {(os.SCHED_FIFO, priority)}, (pid, seen[pid])
+    finish(simulator, logs, timeout=60)
+
+
 @pytest.mark.parametrize('policy', ['hold', 'zero', 'stop'])
 def test_controller_killed_in_lockstep(spawn, tmp_path, feedforward_1ms, policy):
     listener = Listener(TOPICS)

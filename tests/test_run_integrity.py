@@ -81,6 +81,26 @@ def test_the_graph_gives_the_recorder_the_feedforward_file_and_orders_the_nodes(
 
 
 @pytest.mark.unit
+def test_a_prioritized_realtime_run_gives_the_nodes_that_feed_the_plant_a_lower_priority():
+    from panto_sim.hil.graph import controllers
+
+    for name in ('feedforward', 'pid', 'mpc'):
+        nodes = {n.name: n.parameters for n in node_graph(RunConfig(
+            mode='realtime', controller=name, realtime_priority=50, dt=0.001,
+            record_dir='/tmp/x'))}
+        assert nodes['simulator']['realtime_priority'] == 50
+        assert nodes['catenary']['realtime_priority'] == 49
+        assert nodes[controllers()[name].name]['realtime_priority'] == 49
+        assert 'realtime_priority' not in nodes['recorder']
+    for cfg in (RunConfig(mode='realtime', controller='pid'),            # no priority asked
+                RunConfig(mode='lockstep', controller='pid', realtime_priority=50)):
+        assert all('realtime_priority' not in n.parameters for n in node_graph(cfg)
+                   if n.name != 'simulator')
+    low = node_graph(RunConfig(mode='realtime', realtime_priority=1))
+    assert low[0].parameters['realtime_priority'] == 1                  # FIFO's lowest
+
+
+@pytest.mark.unit
 def test_a_domain_held_by_another_run_is_refused_with_one_line(tmp_path):
     domain, lock = allocate_domain()
     try:

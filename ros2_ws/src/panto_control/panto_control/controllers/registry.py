@@ -36,9 +36,10 @@ def _check_feedforward(cfg, params) -> None:
 FEEDFORWARD = ControllerSpec(
     name='feedforward', package='panto_control', executable='feedforward', clock_driven=True,
     parameters=lambda cfg: {'feedforward_file': feedforward_path(cfg)},
-    attachment=feedforward_path, check=_check_feedforward)
+    attachment=feedforward_path, check=_check_feedforward, realtime_priority=True)
 
-PID = ControllerSpec(name='pid', package='panto_control', executable='contact_force_pid')
+PID = ControllerSpec(name='pid', package='panto_control', executable='contact_force_pid',
+                     realtime_priority=True)
 
 
 #: Realtime runs: plant steps between the state the MPC uses and the interval it plans (its
@@ -69,4 +70,4 @@ def _mpc_preview(cfg) -> float:
 
 
 MPC = ControllerSpec(name='mpc', package='panto_control', executable='mpc', clock_driven=True,
-                     parameters=_mpc_parameters, preview=_mpc_preview)
+                     parameters=_mpc_parameters, preview=_mpc_preview, realtime_priority=True)

@@ -19,12 +19,18 @@ from rclpy.node import Node
 
 from panto_control.controllers.pid import MAX_STABLE_DT, ContactForcePid
 from panto_msgs.msg import ActuatorCommand, ContactForce
+from panto_sim.hil.settings import PEER_PRIORITY
 from panto_sim.model.params import PantographParameters
-from panto_sim.ros.node_main import run_node
-from panto_sim.ros.parameters import check_unknown, declare, declare_model_parameters
+from panto_sim.ros.node_main import apply_realtime_priority, run_node
+from panto_sim.ros.parameters import (
+    check_unknown,
+    declare,
+    declare_model_parameters,
+    declare_setting,
+)
 from panto_sim.ros.qos import COMMAND_TOPIC, CONTACT_FORCE_TOPIC, STREAM_QOS
 
-PID_PARAMETERS = ('kp', 'ki', 'kd', 'setpoint', 'u_max')
+PID_PARAMETERS = ('kp', 'ki', 'kd', 'setpoint', 'u_max', PEER_PRIORITY.name)
 
 
 class ContactForcePidNode(Node):
@@ -43,6 +49,7 @@ class ContactForcePidNode(Node):
             u_max=declare(self, 'u_max', defaults.u_max, 'command limit [N]',
                           float_range=(0.0, 1e9)),
             dt=grid.dt)
+        priority = declare_setting(self, PEER_PRIORITY)
         check_unknown(self, PID_PARAMETERS)
         if grid.dt > MAX_STABLE_DT:
             self.get_logger().warn(f'dt = {grid.dt:g} s: the PID acts one step late; its '
@@ -51,6 +58,7 @@ class ContactForcePidNode(Node):
         self.pub = self.create_publisher(ActuatorCommand, COMMAND_TOPIC, STREAM_QOS)
         self.create_subscription(ContactForce, CONTACT_FORCE_TOPIC, self._on_force,
                                  STREAM_QOS)
+        apply_realtime_priority(self, priority)
 
     def _on_force(self, msg: ContactForce):
         command = ActuatorCommand()

@@ -22,13 +22,19 @@ from panto_control.controllers.registry import reference_feedforward_file
 from panto_msgs.msg import ActuatorCommand
 from panto_sim.formats.feedforward import read_feedforward
 from panto_sim.hil.core import TickFollower, stamp_of_step
+from panto_sim.hil.settings import PEER_PRIORITY
 from panto_sim.model.params import PantographParameters
-from panto_sim.ros.node_main import run_node
-from panto_sim.ros.parameters import check_unknown, declare, declare_model_parameters
+from panto_sim.ros.node_main import apply_realtime_priority, run_node
+from panto_sim.ros.parameters import (
+    check_unknown,
+    declare,
+    declare_model_parameters,
+    declare_setting,
+)
 from panto_sim.ros.qos import CLOCK_TICK_QOS, CLOCK_TOPIC, COMMAND_TOPIC, STREAM_QOS
 
 #: The node's settings (besides the model's dt and duration).
-SETTING_NAMES = ('feedforward_file', 'lookahead')
+SETTING_NAMES = ('feedforward_file', 'lookahead', PEER_PRIORITY.name)
 
 
 class FeedforwardNode(Node):
@@ -42,6 +48,7 @@ class FeedforwardNode(Node):
                        '(default: the shipped feedforward_reference.csv)', read_only=True)
         self.lookahead = declare(self, 'lookahead', 10, 'steps published ahead of the '
                                  'simulation clock [-]', read_only=True, int_range=(0, 1000))
+        priority = declare_setting(self, PEER_PRIORITY)
         check_unknown(self, SETTING_NAMES)
         self.path = path or reference_feedforward_file()
         self.feedforward = read_feedforward(self.path)          # FeedforwardFileError
@@ -55,6 +62,7 @@ class FeedforwardNode(Node):
         self.get_logger().info(f'feedforward {self.path}: {self.feedforward.steps} steps of '
                                f'{self.feedforward.dt:g} s, each held over '
                                f'{self.feedforward.substeps(self.dt)} simulator steps')
+        apply_realtime_priority(self, priority)
 
     def _on_clock(self, msg: Clock):
         for k in self.follower.steps_for_tick(msg.clock.sec * 1_000_000_000

@@ -34,9 +34,15 @@ from panto_control.mpc.controller import Measurement, MpcController
 from panto_msgs.msg import ActuatorCommand, CatenaryState, ContactForce, PantographState
 from panto_sim.hil.core import stamp_of_step, step_of_stamp
 from panto_sim.hil.plant import taylor_stages
+from panto_sim.hil.settings import PEER_PRIORITY
 from panto_sim.model.params import PantographParameters, load_parameters
-from panto_sim.ros.node_main import run_node
-from panto_sim.ros.parameters import check_unknown, declare, declare_model_parameters
+from panto_sim.ros.node_main import apply_realtime_priority, run_node
+from panto_sim.ros.parameters import (
+    check_unknown,
+    declare,
+    declare_model_parameters,
+    declare_setting,
+)
 from panto_sim.ros.qos import (
     COMMAND_TOPIC,
     CONTACT_FORCE_TOPIC,
@@ -48,7 +54,7 @@ from panto_sim.ros.qos import (
 #: The node's settings (besides the run grid dt and duration).
 SETTING_NAMES = ('config_file', 'model_params', 'control_dt', 'horizon', 'substeps',
                  'lead_steps', 'state_gain', 'max_iter', 'deadline', 'support_mode',
-                 'uplift_enabled', 'lookahead', 'realtime_fallback')
+                 'uplift_enabled', 'lookahead', 'realtime_fallback', PEER_PRIORITY.name)
 #: Interpreter thread switch interval in realtime runs [s] (the default 5 ms would let the
 #: solver's Python parts hold the deadline back).
 SWITCH_INTERVAL = 0.0005
@@ -102,6 +108,7 @@ class MpcNode(Node):
         self.realtime_fallback = declare(self, 'realtime_fallback', False, 'solve in a '
                                          'worker; publish the shifted previous plan when '
                                          'a solve misses the deadline', read_only=True)
+        priority = declare_setting(self, PEER_PRIORITY)
         check_unknown(self, SETTING_NAMES)
         if self.realtime_fallback and config.deadline == 0.0:      # the lead's budget
             config = config.replace(deadline=0.8 * (config.lead_steps - 1) * grid.dt)
@@ -126,6 +133,7 @@ class MpcNode(Node):
             f'{config.length:g} s ({config.intervals} intervals x {config.substeps} steps), '
             f'preview {self.lookahead} steps, lead {config.lead_steps} steps, deadline '
             f'{config.deadline * 1e3:g} ms, uplift {"on" if config.uplift_enabled else "off"}')
+        apply_realtime_priority(self, priority)
 
     def _warm_up(self):
         """Compile and run the kernels once (numba), then forget that run."""

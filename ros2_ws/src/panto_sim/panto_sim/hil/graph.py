@@ -68,6 +68,8 @@ class ControllerSpec:
     ``clock_driven``: it follows ``/clock`` (gets ``use_sim_time`` and ``lookahead``).
     ``preview(cfg)``: the support preview it uses [s] (a predictive controller: its horizon);
     the catenary then publishes that far ahead (the known line geometry ahead of a train).
+    ``realtime_priority``: the node takes the ``realtime_priority`` setting
+    (:data:`panto_sim.hil.settings.PEER_PRIORITY`), so a realtime run can give it one.
     """
 
     name: str
@@ -78,6 +80,7 @@ class ControllerSpec:
     attachment: Callable = lambda cfg: None
     check: Callable = lambda cfg, params: None
     preview: Callable = lambda cfg: 0.0
+    realtime_priority: bool = False
 
 
 @dataclass
@@ -141,12 +144,25 @@ def recording_path(cfg: RunConfig) -> str | None:
     return os.path.abspath(os.path.join(cfg.record_dir, name + '.mcap'))
 
 
+def peer_priority(cfg: RunConfig) -> int:
+    """SCHED_FIFO priority of the nodes that feed the plant: just below the simulator's.
+
+    A starved catenary or controller stalls a prioritized simulator for up to 10 ms (its
+    inputs arrive in bursts; measured under two CPU-bound neighbours), so a realtime run with
+    a priority gives them one too; 0 (normal scheduling) otherwise.
+    """
+    if cfg.mode != 'realtime' or cfg.realtime_priority <= 0:
+        return 0
+    return max(1, int(cfg.realtime_priority) - 1)
+
+
 def node_graph(cfg: RunConfig) -> list:
     """The nodes of a run in start order: recorder, catenary, controller, simulator."""
     if cfg.mode not in MODES:
         raise ValueError(f'mode must be one of {", ".join(MODES)}')
     spec = controller_spec(cfg.controller)
     peers = {'use_sim_time': True, 'lookahead': lookahead(cfg, spec)}
+    priority = {'realtime_priority': peer_priority(cfg)} if peer_priority(cfg) else {}
     nodes = []
     recording = recording_path(cfg)
     if recording:
@@ -156,9 +172,11 @@ def node_graph(cfg: RunConfig) -> list:
             recorder['feedforward_file'] = attachment
         nodes.append(NodeSpec('recorder', 'panto_sim', 'recorder', recorder,
                               model_parameters=False))
-    nodes.append(NodeSpec('catenary', 'panto_sim', 'catenary', dict(peers)))
+    nodes.append(NodeSpec('catenary', 'panto_sim', 'catenary', dict(peers, **priority)))
     if spec is not None:
         parameters = dict(peers) if spec.clock_driven else {'use_sim_time': True}
+        if spec.realtime_priority:
+            parameters.update(priority)
         parameters.update(spec.parameters(cfg))
         parameters.update(cfg.controller_parameters)
         nodes.append(NodeSpec(spec.name, spec.package, spec.executable, parameters))

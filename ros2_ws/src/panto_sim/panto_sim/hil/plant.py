@@ -340,6 +340,7 @@ class Plant:
             gc.collect()
             gc.freeze()
             gc.disable()
+        self.integrator.warm_up()    # kernels loaded before the clock starts (step 0 on time)
         self.io.log('info', 'running: first step')
         self.k, wall0 = 0, time.perf_counter()
         try:

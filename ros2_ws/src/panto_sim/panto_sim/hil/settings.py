@@ -67,6 +67,12 @@ PLANT_SETTINGS = (
             int_range=(-1, 100)),
 )
 SETTINGS_BY_NAME = {s.name: s for s in PLANT_SETTINGS}
+#: The setting of the nodes that feed the plant (catenary, controllers): starved by
+#: CPU-bound neighbours, they stall a SCHED_FIFO simulator for up to 10 ms (measured).
+PEER_PRIORITY = Setting('realtime_priority', 0, 'SCHED_FIFO priority of every thread of this '
+                        'node (1-99; needs CAP_SYS_NICE; 0 = normal scheduling); a realtime '
+                        'panto run gives the nodes that feed the plant the simulator\'s '
+                        'priority minus 1 [-]', int_range=(0, 99))
 #: Settings that may change while running (all others are read-only).
 RUNTIME_SETTINGS = tuple(s.name for s in PLANT_SETTINGS if not s.read_only)
 

@@ -160,6 +160,18 @@ class Integrator:
             raise SimulationError(status, k, k * self.dt)
         return out
 
+    def warm_up(self) -> None:
+        """Load the compiled kernels of the step path (a first call costs ~7 ms each).
+
+        Calls them once on the initial state with copies of the partition: no state of the
+        integrator changes. A paced run calls this before its clock starts.
+        """
+        z, s3 = self.z0.copy(), np.zeros(3)
+        self.contact_force(z, 0.0, 0.0)
+        self.constraint_violation(z)
+        kernels.rk4_step(self.P.copy(), z, 0.0, s3, s3.copy(), self.dt, self.dep, self.ind,
+                         self.projection, np.empty(8))
+
     def contact_force(self, z, s, s_dot) -> float:
         """F of eq. (88) [N]."""
         return kernels.contact_force(self.P, np.asarray(z, dtype=np.float64), s, s_dot)

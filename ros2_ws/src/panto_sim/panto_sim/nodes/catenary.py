@@ -19,10 +19,10 @@ from std_msgs.msg import String
 
 from panto_msgs.msg import CatenaryState
 from panto_sim.hil.core import TickFollower, stamp_of_step
-from panto_sim.hil.settings import Setting
+from panto_sim.hil.settings import PEER_PRIORITY, Setting
 from panto_sim.model.params import PantographParameters
 from panto_sim.model.reference import support_motion
-from panto_sim.ros.node_main import run_node
+from panto_sim.ros.node_main import apply_realtime_priority, run_node
 from panto_sim.ros.parameters import check_unknown, declare_model_parameters, declare_setting
 from panto_sim.ros.qos import (
     CLOCK_TICK_QOS,
@@ -35,7 +35,7 @@ from panto_sim.ros.qos import (
 
 SUPPORT_PARAMETERS = ('S1', 'S2', 'f1', 'f2', 'dt', 'duration')
 SETTINGS = (Setting('lookahead', 10, 'steps published ahead of the simulation clock [-]',
-                    int_range=(0, 1000)),)
+                    int_range=(0, 1000)), PEER_PRIORITY)
 
 
 class CatenaryNode(Node):
@@ -45,7 +45,7 @@ class CatenaryNode(Node):
         super().__init__('catenary')
         values = declare_model_parameters(self, SUPPORT_PARAMETERS)
         self.params = PantographParameters().replace(**values)
-        self.lookahead = declare_setting(self, SETTINGS[0])
+        self.lookahead, priority = (declare_setting(self, s) for s in SETTINGS)
         check_unknown(self, [s.name for s in SETTINGS])
         self._grid(self.params.dt, self.params.steps)
         self.pub = self.create_publisher(CatenaryState, SUPPORT_TOPIC, STREAM_QOS)
@@ -54,6 +54,7 @@ class CatenaryNode(Node):
         self.get_logger().info(
             f'support s(t) = {self.params.S1:g} sin(2 pi {self.params.f1:g} t) + '
             f'{self.params.S2:g} sin(2 pi {self.params.f2:g} t) m, dt = {self.dt:g} s')
+        apply_realtime_priority(self, priority)
 
     def _grid(self, dt, steps):
         self.dt, self.steps = dt, steps

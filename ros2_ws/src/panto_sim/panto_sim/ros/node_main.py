@@ -26,6 +26,8 @@ from rclpy.duration import Duration
 from rclpy.executors import ExternalShutdownException
 from rclpy.experimental import EventsExecutor
 
+from panto_sim.hil.realtime import make_realtime
+
 #: Wall time a node waits at exit for its subscribers' acknowledgments, in all [s].
 FLUSH_TIMEOUT = 2.0
 #: Heartbeat period of panto's reliable publishers (Fast DDS) [s].
@@ -116,6 +118,23 @@ def _subscribers(node, topic: str) -> str:
     except Exception:  # noqa: BLE001 - graph query failed: no names
         return '?'
     return ', '.join(sorted({i.node_name for i in infos})) or 'none left'
+
+
+def apply_realtime_priority(node, priority: int) -> None:
+    """Give every thread of the node's process SCHED_FIFO ``priority`` if above 0.
+
+    The value of the node's ``realtime_priority`` (:data:`panto_sim.hil.settings.
+    PEER_PRIORITY`); memory is locked too (:func:`panto_sim.hil.realtime.make_realtime`;
+    threads created later inherit the policy). What could not be done is one warning.
+    """
+    if priority <= 0:
+        return
+    problems = make_realtime(priority)
+    if problems:
+        node.get_logger().warn(f'realtime set-up incomplete: {"; ".join(problems)}')
+    else:
+        node.get_logger().info(f'SCHED_FIFO priority {priority} for every thread, '
+                               'memory locked')
 
 
 def spin(node) -> int:
