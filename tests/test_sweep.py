@@ -427,6 +427,65 @@ def test_resume_after_sigkill_of_the_driver_skips_finished_cases(small_spec, ser
     assert_same_table(out, serial_table)
 
 
+#: Cases long enough (20 s at 1 ms, ~0.8 s each) to be caught running.
+LONG_SPEC = """
+name: long
+run: {dt: 0.001, duration: 20.0}
+controllers: [none]
+grid:
+  f1: [1.45, 1.515, 1.58, 1.65, 1.7, 1.75]
+"""
+
+
+def busy_case_workers(pgid):
+    """PIDs of the Ray workers running a case (title and state R) of the raylet of
+    process group ``pgid``."""
+    procs = {}
+    for entry in filter(str.isdigit, os.listdir('/proc')):
+        try:
+            with open(f'/proc/{entry}/stat', encoding='utf-8') as stream:
+                fields = stream.read().rsplit(')', 1)[1].split()
+            with open(f'/proc/{entry}/cmdline', 'rb') as stream:
+                command = stream.read()
+        except OSError:
+            continue
+        procs[int(entry)] = (fields[0], int(fields[1]), int(fields[2]), command)
+    raylets = {pid for pid, (_, _, group, command) in procs.items()
+               if group == pgid and b'raylet/raylet' in command}
+    return [pid for pid, (state, parent, _, command) in procs.items()
+            if parent in raylets and command.startswith(b'ray::_run_case_task') and
+            state == 'R']
+
+
+@pytest.mark.ray
+@pytest.mark.slow
+def test_a_worker_killed_mid_case_costs_a_rerun_of_that_case_only(tmp_path, spawn, ray_env):
+    spec = write(tmp_path, LONG_SPEC, 'long.yaml')
+    serial = str(tmp_path / 'serial')
+    assert panto(['sweep', spec, '--out', serial, '--serial', '--no-plots']) == 0
+    out = str(tmp_path / 'ray')
+    proc = spawn(PANTO + [spec, '--out', out, '--workers', '2', '--no-plots',
+                          '--no-progress'], env=ray_env)
+    journal = os.path.join(out, JOURNAL)
+    killed, before = None, []
+    while proc.poll() is None and killed is None:
+        before = journal_records(out) if os.path.isfile(journal) else []
+        workers = busy_case_workers(proc.pid) if 1 <= len(before) <= 3 else []
+        if workers:
+            killed = workers[0]
+            os.kill(killed, signal.SIGKILL)
+        time.sleep(0.01)
+    stdout, stderr = proc.communicate(timeout=600)
+    assert killed is not None, 'no worker was caught running a case'
+    assert proc.returncode == 0, stderr
+    assert '6 cases run now, 0 already finished' in stdout
+    assert_same_table(out, serial)                   # the killed case ran again, same bits
+    records = journal_records(out)
+    assert len(records) == 6
+    by_killed = [r for r in records if r['worker'].endswith(f':{killed}')]
+    assert len(by_killed) <= len([r for r in before if r['worker'].endswith(f':{killed}')])
+
+
 # ------------------------------------------------------------------------ the PID node
 @pytest.mark.ros
 @pytest.mark.slow

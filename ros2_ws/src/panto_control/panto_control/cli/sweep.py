@@ -90,8 +90,9 @@ def run(args):
     if not args.serial and not address and not args.no_isolate:
         _isolate(args)
     from panto_control.sweep import results
+    from panto_control.sweep.cases import STATUS_LOST
     from panto_control.sweep.plots import write_plots
-    from panto_control.sweep.runner import run_sweep
+    from panto_control.sweep.runner import TASK_RETRIES, run_sweep
 
     where = 'serially in this process' if args.serial else \
         (f'on the Ray cluster {address}' if address else 'on a local Ray instance')
@@ -127,4 +128,10 @@ def run(args):
         print(f'panto {NAME}: interrupted with {len(rows)} of {len(case_list)} cases done; '
               f'rerun the same command to resume', file=sys.stderr)
         return 130
+    lost = sum(1 for row in rows if row['status'] == STATUS_LOST)
+    if lost:
+        attempts = 1 + TASK_RETRIES
+        print(f'panto {NAME}: {lost} case(s) lost (Ray lost the worker or node {attempts} '
+              f'times); rerun the same command to run them', file=sys.stderr)
+        return 1
     return 0

@@ -30,6 +30,9 @@ START_ATTEMPTS = 3
 #: a sweep's cases are the work itself, and at 15 every other job of a shared machine takes
 #: the cores first (measured: cases 40 % slower than the same loop at 0 beside it).
 WORKER_NICENESS = 0
+#: Ray's re-runs of a case whose worker process or node died (a case is a pure function of
+#: its content, so a re-run gives the same record); after them the case is ``lost``.
+TASK_RETRIES = 2
 
 
 @dataclass
@@ -144,7 +147,7 @@ def run_ray(todo, journal, bar, slots) -> dict:
     import ray
     from ray.exceptions import RayError
 
-    task = ray.remote(num_cpus=1, max_retries=0)(_run_case_task)
+    task = ray.remote(num_cpus=1, max_retries=TASK_RETRIES)(_run_case_task)
     pending, records, queue = {}, {}, list(reversed(todo))
     try:
         while queue or pending:
@@ -156,7 +159,7 @@ def run_ray(todo, journal, bar, slots) -> dict:
                 case = pending.pop(ref)
                 try:
                     record = ray.get(ref)
-                except RayError as exc:            # worker died, node lost, ...
+                except RayError as exc:      # worker died, node lost, retries used up
                     record = {'case_id': case.case_id, 'status': sweep_cases.STATUS_LOST,
                               'error': sweep_cases.one_line_error(exc), 'stats': {},
                               'elapsed_s': float('nan')}
