@@ -42,7 +42,7 @@ ARGUMENTS = {
                         'long [s]'),
     'u_max': ('u_max', float, '', 'actuator force limit [N]; empty: the simulator default'),
     'realtime_priority': ('realtime_priority', int, '0', 'realtime: SCHED_FIFO priority of '
-                          'the simulator (0: off)'),
+                          'the simulator, minus 1 for the catenary and controller (0: off)'),
 }
 
 

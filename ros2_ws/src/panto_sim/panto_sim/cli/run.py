@@ -37,8 +37,9 @@ def register(subparsers):
     parser.add_argument('--rtf', type=float, default=1.0,
                         help='realtime mode: real-time factor (default: %(default)s)')
     parser.add_argument('--rt-priority', type=int, default=0, metavar='N',
-                        help='realtime mode: SCHED_FIFO priority 1-99 of the simulator '
-                             '(needs root/CAP_SYS_NICE; default 0 = normal scheduling)')
+                        help='realtime mode: SCHED_FIFO priority 1-99 of the simulator, N-1 '
+                             'for the catenary and controller (needs root/CAP_SYS_NICE; '
+                             'default 0 = normal scheduling)')
     parser.add_argument('--timeout-policy', choices=TIMEOUT_POLICIES, default='hold',
                         help='lockstep: what a missing input does (default: %(default)s)')
     parser.add_argument('--command-timeout', type=float, default=1.0, metavar='S',
