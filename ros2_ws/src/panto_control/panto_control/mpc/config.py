@@ -30,7 +30,7 @@ from dataclasses import dataclass, fields, replace
 
 from panto_control.ocp.config import FeedforwardConfig
 from panto_control.ocp.cost import N_STATE, STATE_NAMES
-from panto_sim.model.params import package_share
+from panto_sim.model.params import package_share, read_yaml_file
 
 _PAPER = FeedforwardConfig()
 SUPPORT_MODES = ('preview', 'model')
@@ -179,17 +179,8 @@ def load_config(path: str | None = None, **overrides) -> MpcConfig:
     MpcConfigError
         One line naming the file, the key and the rule.
     """
-    import yaml
-
     path = path or default_config_file()
-    try:
-        with open(path, encoding='utf-8') as stream:
-            document = yaml.safe_load(stream) or {}
-    except OSError as exc:
-        raise MpcConfigError(f'MPC config {path!r} cannot be read: {exc.strerror}') from None
-    except yaml.YAMLError as exc:
-        text = str(exc).replace('\n', ' ')
-        raise MpcConfigError(f'MPC config {path!r} is not valid YAML: {text}') from None
+    document = read_yaml_file(path, 'MPC config', MpcConfigError) or {}
     if not isinstance(document, dict):
         raise MpcConfigError(f'MPC config {path!r}: expected a mapping of the sections '
                              f'{", ".join(SECTIONS)}')

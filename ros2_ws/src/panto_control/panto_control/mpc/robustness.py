@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from panto_sim.model.integrator import support_stages
-from panto_sim.model.params import PantographParameters, package_share
+from panto_sim.model.params import PantographParameters, package_share, read_yaml_file
 
 #: Columns of robustness.csv (the issue's list, then the record and the baseline).
 COLUMNS = ('case', 'controller', 'std_continuous', 'mean', 'reduction_pct', 'max_abs_dev',
@@ -58,17 +58,8 @@ def default_cases_file() -> str:
 
 def load_cases(path: str | None = None):
     """(cases, run settings {dt, duration}) of a cases file; CasesError on any bad entry."""
-    import yaml
-
     path = path or default_cases_file()
-    try:
-        with open(path, encoding='utf-8') as stream:
-            document = yaml.safe_load(stream) or {}
-    except OSError as exc:
-        raise CasesError(f'cases file {path}: {exc.strerror}') from None
-    except yaml.YAMLError as exc:
-        raise CasesError(f'cases file {path}: not valid YAML: {" ".join(str(exc).split())}') \
-            from None
+    document = read_yaml_file(path, 'cases file', CasesError) or {}
     if not isinstance(document, dict) or not isinstance(document.get('cases'), list) \
             or not document['cases']:
         raise CasesError(f'cases file {path}: expected a mapping with a non-empty list '

@@ -16,7 +16,7 @@ import numpy as np
 from panto_control.controllers.registry import reference_feedforward_file
 from panto_control.ocp.cost import N_STATE, QUADRATURES, STATE_NAMES, QuadraticCost
 from panto_control.ocp.optimizer import OptimizerSettings, SettingsError
-from panto_sim.model.params import package_share
+from panto_sim.model.params import package_share, read_yaml_file
 
 
 class ConfigError(ValueError):
@@ -186,18 +186,7 @@ def paper_feedforward_file() -> str:
 
 def _read_document(path: str) -> dict:
     """The YAML mapping of a feedforward config file (ConfigError naming the problem)."""
-    import yaml
-
-    if not os.path.isfile(path):
-        raise ConfigError(f'feedforward config {path!r} does not exist')
-    try:
-        with open(path, encoding='utf-8') as stream:
-            document = yaml.safe_load(stream)
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ConfigError(f'feedforward config {path!r} cannot be read: {exc}') from None
-    except yaml.YAMLError as exc:
-        text = str(exc).replace('\n', ' ')
-        raise ConfigError(f'feedforward config {path!r} is not valid YAML: {text}') from None
+    document = read_yaml_file(path, 'feedforward config', ConfigError)
     document = {} if document is None else document
     known = list(_SECTIONS) + ['optimizer']
     if not isinstance(document, dict):

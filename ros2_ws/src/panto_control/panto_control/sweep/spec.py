@@ -44,6 +44,7 @@ from panto_sim.model.params import (
     ParameterError,
     default_parameter_file,
     load_parameters,
+    read_yaml_file,
 )
 
 TOP_KEYS = ('name', 'description', 'base', 'model', 'run', 'controllers', 'grid',
@@ -338,15 +339,4 @@ def parse_spec(document, path: str = 'SPEC') -> SweepSpec:
 
 def load_spec(path: str) -> SweepSpec:
     """Read and validate a SPEC file; SpecError (one line) if anything is wrong."""
-    import yaml
-
-    if not os.path.isfile(path):
-        raise SpecError(f'SPEC {path}: file does not exist')
-    try:
-        with open(path, encoding='utf-8') as stream:
-            document = yaml.safe_load(stream)
-    except (OSError, UnicodeDecodeError) as exc:
-        raise SpecError(f'SPEC {path}: cannot be read: {exc}') from None
-    except yaml.YAMLError as exc:
-        raise SpecError(f'SPEC {path}: not valid YAML: {" ".join(str(exc).split())}') from None
-    return parse_spec(document, path)
+    return parse_spec(read_yaml_file(path, 'SPEC', SpecError), path)

@@ -208,7 +208,7 @@ def default_parameter_file() -> str:
     return os.path.join(package_share(), 'config', 'pantograph.yaml')
 
 
-#: Largest parameter file read [bytes] (the reference file is about 2 KiB).
+#: Largest parameter (or other panto YAML) file read [bytes] (the reference is about 2 KiB).
 MAX_PARAMETER_FILE = 1 << 20
 #: Longest piece of a file quoted in an error [characters].
 QUOTE = 80
@@ -246,32 +246,42 @@ def _yaml_loader():
     return Loader
 
 
-def read_ros_parameter_file(path: str) -> dict:
-    """The ``ros__parameters`` mapping of a ROS 2 parameter file (first node entry)."""
+def read_yaml_file(path: str, what: str, error=ParameterError):
+    """The document of a panto YAML file, read by the strict loader (:func:`_yaml_loader`).
+
+    Parameter files, feedforward and MPC configs, robustness cases and sweep SPECs are all
+    read here, with one rule for numbers and duplicate keys. Every problem is one ``error``
+    naming ``what`` and the file: missing, a directory, too large, not UTF-8, unreadable,
+    not valid YAML (with the line).
+    """
     import yaml
 
     if os.path.isdir(path):
-        raise ParameterError(f'parameter file {path!r} is a directory')
+        raise error(f'{what} {path!r} is a directory')
     if not os.path.isfile(path):
-        raise ParameterError(f'parameter file {path!r} does not exist')
+        raise error(f'{what} {path!r} does not exist')
     if os.path.getsize(path) > MAX_PARAMETER_FILE:
-        raise ParameterError(f'parameter file {path!r} is {os.path.getsize(path)} bytes; a '
-                             f'parameter file is at most {MAX_PARAMETER_FILE} bytes')
+        raise error(f'{what} {path!r} is {os.path.getsize(path)} bytes; a {what} is at '
+                    f'most {MAX_PARAMETER_FILE} bytes')
     try:
         with open(path, encoding='utf-8') as stream:
-            document = yaml.load(stream, Loader=_yaml_loader())  # noqa: S506 - safe loader
+            return yaml.load(stream, Loader=_yaml_loader())  # noqa: S506 - safe loader
     except UnicodeDecodeError as exc:
-        raise ParameterError(f'parameter file {path!r} is not UTF-8 text (byte '
-                             f'{exc.start})') from None
+        raise error(f'{what} {path!r} is not UTF-8 text (byte {exc.start})') from None
     except OSError as exc:
-        raise ParameterError(f'parameter file {path!r} cannot be read: '
-                             f'{exc.strerror}') from None
+        raise error(f'{what} {path!r} cannot be read: {exc.strerror}') from None
     except yaml.YAMLError as exc:
         where = getattr(exc, 'problem_mark', None)
         line = f' (line {where.line + 1})' if where is not None else ''
         problem = getattr(exc, 'problem', None) or str(exc)
-        raise ParameterError(f'parameter file {path!r} is not valid YAML{line}: '
-                             f'{str(problem)[:4 * QUOTE]}') from None
+        problem = ' '.join(str(problem).split())
+        raise error(f'{what} {path!r} is not valid YAML{line}: '
+                    f'{problem[:4 * QUOTE]}') from None
+
+
+def read_ros_parameter_file(path: str) -> dict:
+    """The ``ros__parameters`` mapping of a ROS 2 parameter file (first node entry)."""
+    document = read_yaml_file(path, 'parameter file')
     if not isinstance(document, dict) or not document:
         raise ParameterError(f'parameter file {path!r}: expected "<node>: ros__parameters:"')
     for _node_name, entry in document.items():
