@@ -75,18 +75,10 @@ def ros_env(tmp_path_factory):
 
 
 def _stop(proc, grace=5.0):
-    """Stop ``proc``'s process group: SIGINT, then SIGTERM, then SIGKILL."""
-    for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGKILL):
-        if proc.poll() is not None:
-            break
-        try:
-            os.killpg(proc.pid, sig)
-        except ProcessLookupError:
-            break
-        try:
-            proc.wait(timeout=grace)
-        except subprocess.TimeoutExpired:
-            continue
+    """Stop ``proc``'s process group: SIGINT, then SIGTERM, then SIGKILL (as panto run)."""
+    from panto_sim.hil.orchestrate import stop_process
+
+    stop_process(proc, (grace, grace))
     try:  # grandchildren left in the group
         os.killpg(proc.pid, signal.SIGKILL)
     except (ProcessLookupError, PermissionError):
