@@ -1,7 +1,8 @@
 """Test oracle: a linear discrete system with the pantograph problem's cost form.
 
 Used by tests/test_optimizer.py to check the optimizer and the adjoint against exact
-linear-quadratic optima (normal equations, Riccati recursion).
+linear-quadratic optima (normal equations, Riccati recursion); with the central differences
+the gradient tests of the optimizer and the multirate problem share.
 """
 
 import numpy as np
@@ -72,3 +73,13 @@ class LinearOCP:
         J = self.cost_function.value(Z, u, F, self.dt)
         return J, adjoint_gradient(self.cost_function, Z, u, F, self._dF, self._Jz, self._Ju,
                                    self.dt)
+
+
+def central_differences(cost, u, h):
+    """Central finite-difference gradient of ``cost`` at u (N,), step h [N]; (N,)."""
+    grad = np.empty_like(u)
+    for k in range(u.size):
+        e = np.zeros_like(u)
+        e[k] = h
+        grad[k] = (cost(u + e) - cost(u - e)) / (2.0 * h)
+    return grad

@@ -5,6 +5,7 @@ continuous-record figures."""
 
 import numpy as np
 import pytest
+from linear_ocp import central_differences
 
 from panto_control.ocp.config import ConfigError, load_config
 from panto_control.ocp.problem import PantographOCP
@@ -19,15 +20,6 @@ from panto_sim.report.continuous import continuous_record
 @pytest.fixture(scope='module')
 def params():
     return load_parameters()
-
-
-def central_differences(cost, u, h):
-    grad = np.empty_like(u)
-    for k in range(u.size):
-        e = np.zeros_like(u)
-        e[k] = h
-        grad[k] = (cost(u + e) - cost(u - e)) / (2.0 * h)
-    return grad
 
 
 def problem_for(params, n, horizon=0.5, **changes):

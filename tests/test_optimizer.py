@@ -7,7 +7,7 @@ import os
 
 import numpy as np
 import pytest
-from linear_ocp import LinearOCP
+from linear_ocp import LinearOCP, central_differences
 
 from panto_control.ocp.config import ConfigError, default_reference_file, load_config
 from panto_control.ocp.cost import QuadraticCost
@@ -35,16 +35,6 @@ STD_MULTIRATE_IPOPT = 0.634
 @pytest.fixture(scope='module')
 def params():
     return load_parameters()
-
-
-def central_differences(cost, u, h):
-    """Central finite-difference gradient of cost at u, step h [N]."""
-    grad = np.empty_like(u)
-    for k in range(u.size):
-        e = np.zeros_like(u)
-        e[k] = h
-        grad[k] = (cost(u + e) - cost(u - e)) / (2.0 * h)
-    return grad
 
 
 # ---------------------------------------------------------------------------- gradient
