@@ -320,6 +320,27 @@ def test_last_status_of_a_clean_run_is_ok_and_of_an_interrupted_one_warn(params)
     assert io.diagnostics[-1][1] == WARN and 'SIGINT' in io.diagnostics[-1][2]
 
 
+def test_realtime_start_gives_a_feedback_controller_f0_before_step_0(params):
+    """F_0 goes out while priming, so a controller answering forces has u_0 in time
+    (it waited the whole startup_timeout for u_0 before F_0 existed)."""
+    short = params.replace(dt=0.001, duration=0.02)
+    plant, io = make_plant(short, law=lambda k, force: -0.5 * force, mode='realtime',
+                           expect_command=True, startup_timeout=30.0)
+    spins = []                  # at the priming's t_0 and at the first step
+    log, clock = io.log, io.publish_clock
+    io.log = lambda level, text: (spins.append(io.spins) if 'first step' in text else None,
+                                  log(level, text))
+    io.publish_clock = lambda k: (spins.append(io.spins) if k == 0 else None, clock(k))
+    assert plant.run() == 0
+    assert [k for k, _ in io.forces] == list(range(short.steps + 1))     # F_0 once
+    assert len(spins) == 2 and spins[0] == spins[1]   # the priming waited for nothing
+    assert plant.stats.commands_missed == 0 and plant.stats.commands_used == short.steps
+    s, s_dot = io.sample(0)
+    integ = plant.integrator
+    assert io.forces[0][1] == integ.contact_force(integ.z0, s[0], s_dot[0])
+    assert io.states[0][2] == -0.5 * io.forces[0][1]                    # u_0 answered it
+
+
 def test_parameters_defaults_are_the_reference_file():
     assert PantographParameters() == load_parameters()
 

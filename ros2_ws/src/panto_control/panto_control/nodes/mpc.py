@@ -27,6 +27,7 @@ import concurrent.futures
 import sys
 
 import numpy as np
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 
 from panto_control.mpc.config import SUPPORT_MODES, load_config
@@ -55,6 +56,8 @@ from panto_sim.ros.qos import (
 SETTING_NAMES = ('config_file', 'model_params', 'control_dt', 'horizon', 'substeps',
                  'lead_steps', 'state_gain', 'max_iter', 'deadline', 'support_mode',
                  'uplift_enabled', 'lookahead', 'realtime_fallback', PEER_PRIORITY.name)
+#: Wall-clock period of the check that the inputs are matched, before the run [s].
+ANNOUNCE_PERIOD = 0.01
 #: Interpreter thread switch interval in realtime runs [s] (the default 5 ms would let the
 #: solver's Python parts hold the deadline back).
 SWITCH_INTERVAL = 0.0005
@@ -122,12 +125,19 @@ class MpcNode(Node):
         self.forces, self.states, self.support = {}, {}, {}
         self.next_step = 0          # the next step to advance
         self.delivered = -1         # support samples handed to the controller up to here
+        self.newest_support = -1    # the newest support sample received (in order: reliable)
+        self.support_lost = 0       # samples that never came (the model filled them in)
         self.published = 0
-        self.pub = self.create_publisher(ActuatorCommand, COMMAND_TOPIC, STREAM_QOS)
-        self.create_subscription(ContactForce, CONTACT_FORCE_TOPIC, self._on_force,
-                                 STREAM_QOS)
-        self.create_subscription(PantographState, STATE_TOPIC, self._on_state, STREAM_QOS)
-        self.create_subscription(CatenaryState, SUPPORT_TOPIC, self._on_support, STREAM_QOS)
+        self.pub = None             # the command publisher: once the inputs are matched
+        self.inputs = [
+            self.create_subscription(ContactForce, CONTACT_FORCE_TOPIC, self._on_force,
+                                     STREAM_QOS),
+            self.create_subscription(PantographState, STATE_TOPIC, self._on_state,
+                                     STREAM_QOS),
+            self.create_subscription(CatenaryState, SUPPORT_TOPIC, self._on_support,
+                                     STREAM_QOS)]
+        self.announce_timer = self.create_timer(ANNOUNCE_PERIOD, self._announce,
+                                                clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.get_logger().info(
             f'mpc: model {model.digest()}, control_dt {config.control_dt:g} s, horizon '
             f'{config.length:g} s ({config.intervals} intervals x {config.substeps} steps), '
@@ -139,6 +149,21 @@ class MpcNode(Node):
         """Compile and run the kernels once (numba), then forget that run."""
         self.mpc.command(Measurement(step=0, force=self.mpc.config.F_ref))
         self.mpc.reset()
+
+    def _announce(self):
+        """Create the command publisher once every input subscription has a publisher.
+
+        The simulator starts the run when it sees a command publisher; the catenary
+        publishes the first preview (hundreds of steps) at t_0 at once, and a sample
+        published before this node's subscription matched never arrives. So the controller
+        shows itself only when it hears its inputs (the preview of the first step then
+        arrives whole).
+        """
+        if self.pub is None and all(s.get_publisher_count() > 0 for s in self.inputs):
+            self.pub = self.create_publisher(ActuatorCommand, COMMAND_TOPIC, STREAM_QOS)
+            self.announce_timer.cancel()
+            self.get_logger().info('inputs matched (contact force, state, support): command '
+                                   'publisher up')
 
     # ------------------------------------------------------------------ inputs
     def _on_force(self, msg: ContactForce):
@@ -158,20 +183,39 @@ class MpcNode(Node):
         else:
             s3, sd3 = taylor_stages(msg.s, msg.s_dot, msg.s_ddot, self.dt)
         self.support[step] = (s3, sd3)
+        self.newest_support = max(self.newest_support, step)
         self._advance()
 
     # ------------------------------------------------------------------ the steps
     def _ready(self, k: int) -> bool:
+        """F_k, z_{k-1} and the support preview up to k + lookahead are in.
+
+        The catenary's samples come in order (one reliable writer), so once the last one
+        needed is in, an earlier one still missing never comes (published before this
+        node's subscription matched): the controller's model fills it in (:meth:`_advance`)
+        instead of the controller waiting for it for ever.
+        """
         preview = min(k + self.lookahead, self.steps - 1)
         return k in self.forces and (k == 0 or k - 1 in self.states) and \
-            all(j in self.support for j in range(self.delivered + 1, preview + 1))
+            self.newest_support >= preview
 
     def _advance(self):
         while self.next_step < self.steps and self._ready(self.next_step):
             k = self.next_step
+            lost = []
             for j in range(self.delivered + 1, min(k + self.lookahead, self.steps - 1) + 1):
-                self.mpc.support_sample(j, *self.support.pop(j))
+                sample = self.support.pop(j, None)
+                if sample is None:
+                    lost.append(j)
+                else:
+                    self.mpc.support_sample(j, *sample)
                 self.delivered = j
+            if lost:
+                self.support_lost += len(lost)
+                self.get_logger().warn(
+                    f'{len(lost)} support sample(s) of steps {lost[0]}..{lost[-1]} never '
+                    f'arrived (published before this node\'s subscription matched); the '
+                    f'model fills them in')
             state, state_force = self.states.pop(k - 1, (None, float('nan')))
             meas = Measurement(step=k, force=self.forces.pop(k), state=state,
                                state_force=state_force)
@@ -201,6 +245,9 @@ class MpcNode(Node):
             self._publish((j, c) for j, c in fixed if not b <= j < b + len(fallback))
 
     def _publish(self, fixed):
+        if self.pub is None:          # inputs came before all were matched: show up now
+            self.pub = self.create_publisher(ActuatorCommand, COMMAND_TOPIC, STREAM_QOS)
+            self.announce_timer.cancel()
         for k, command in fixed:
             msg = ActuatorCommand()
             msg.header.stamp.sec, msg.header.stamp.nanosec = stamp_of_step(k, self.dt)
@@ -217,7 +264,8 @@ def _summary(node) -> str:
         return '[mpc] no solve'
     return (f'[mpc] published {node.published} commands; {times.size} solves, median '
             f'{np.median(times):.2f} ms, p99 {np.percentile(times, 99):.2f} ms, max '
-            f'{times.max():.2f} ms; deadline overruns {node.mpc.stats.overruns}')
+            f'{times.max():.2f} ms; deadline overruns {node.mpc.stats.overruns}; support '
+            f'samples lost {node.support_lost}')
 
 
 def main(args=None):

@@ -91,6 +91,7 @@ class Plant:
         self._last_warning = -1.0
         self.reanchor = False
         self.k = 0                        # the step in progress
+        self.primed_force = False         # realtime: F_0 went out before step 0
         self.crosstalk = None             # why inputs of another run were seen
 
     # ------------------------------------------------------------------ inputs
@@ -304,6 +305,25 @@ class Plant:
         while time.monotonic() < end:
             self.io.spin_once(0.05)
 
+    def prime(self) -> bool:
+        """Realtime, before the clock starts: t_0 out, support_0 in, F_0 out, u_0 in.
+
+        F_0 depends only on the initial state and support_0, so it goes out before step 0:
+        a feedback controller (u_k from F_k) answers it in time like a clock-driven one.
+        Returns True if F_0 was published (step 0 then does not publish it again).
+        """
+        timeout = self.settings.startup_timeout
+        self.io.publish_clock(0)
+        self.spin_until(lambda: self.support.has(0), timeout)
+        first = self.support.items.get(0)
+        if first is None or first is REJECTED:
+            return False                 # step 0 applies the missing-support rule
+        z0 = self.integrator.z0
+        self.io.publish_force(0, self.integrator.contact_force(z0, first[0][0], first[1][0]))
+        if self.settings.expect_command:
+            self.spin_until(lambda: self.commands.has(0), timeout)
+        return True
+
     def set_realtime_priority(self) -> None:
         problems = make_realtime(self.settings.realtime_priority)
         if problems:
@@ -330,17 +350,13 @@ class Plant:
         # a controller is part of the run if expected or discovered by now (decided once)
         self.commanded = self.settings.expect_command or \
             bool(self.io.input_publishers('command'))
-        if realtime:                 # prime: publish t_0, wait for the first inputs
-            self.io.publish_clock(0)
-            self.spin_until(lambda: self.support.has(0) and (
-                not self.settings.expect_command or self.commands.has(0)),
-                self.settings.startup_timeout)
+        self.integrator.warm_up()    # kernels loaded before the clock starts (step 0 on time)
+        self.primed_force = realtime and self.prime()
         self.stats = RunStats(dt=self.dt, steps=self.steps if realtime else -1)
         if realtime:                 # no collector pauses inside the paced loop
             gc.collect()
             gc.freeze()
             gc.disable()
-        self.integrator.warm_up()    # kernels loaded before the clock starts (step 0 on time)
         self.io.log('info', 'running: first step')
         self.k, wall0 = 0, time.perf_counter()
         try:
@@ -412,7 +428,8 @@ class Plant:
                 s_k, sd_k = support[0][2], support[1][2]
             force = integ.contact_force(z, s_k, sd_k)
             violation = integ.constraint_violation(z)
-            io.publish_force(k, force)
+            if not (k == 0 and self.primed_force):  # F_0 was published when priming
+                io.publish_force(k, force)
             if k < self.steps:
                 u = self.command_for(k, u)
             io.publish_state(k, z, force, s_k, sd_k, u, violation)
