@@ -8,6 +8,7 @@ the adjoint-CG optimum of the offline problem, the plant's own static equilibriu
 
 import math
 import os
+import time
 
 import numpy as np
 import pytest
@@ -335,6 +336,60 @@ def test_robustness_command_writes_the_table(tmp_path, capsys):
 
 
 # ------------------------------------------------------------------------ the node set
+@pytest.mark.ros
+def test_mpc_node_shows_itself_when_its_inputs_are_matched_and_survives_lost_preview(
+        spawn, tmp_path):
+    """The command publisher appears only once force, state and support publishers are
+    matched (the run starts when the simulator sees it); preview samples that never came
+    are filled by the model (it waited for them for ever), with one warning."""
+    from hil_helpers import Listener, node_cmd
+
+    from panto_msgs.msg import ActuatorCommand, CatenaryState, ContactForce, PantographState
+    from panto_sim.hil.core import stamp_of_step
+    from panto_sim.model.reference import support_motion
+
+    params = REF.replace(dt=0.004, duration=1.0)
+    lookahead, lost = 20, 3
+    log = open(os.path.join(tmp_path, 'mpc.log'), 'w+', encoding='utf-8')
+    spawn(node_cmd('panto_control', 'mpc', use_sim_time=True, lookahead=lookahead,
+                   dt=params.dt, duration=params.duration), stdout=log, stderr=log)
+    catenary = Listener({'/pantograph/command': ActuatorCommand}, name='fake_catenary',
+                        publishers={'/catenary/support': CatenaryState})
+    plant = None
+    try:
+        node = catenary.node
+        assert catenary.wait_for(lambda: node.count_subscribers('/catenary/support') > 0, 60)
+        time.sleep(2.0)                            # matched to the support alone: hidden
+        assert node.count_publishers('/pantograph/command') == 0
+        plant = Listener({}, name='fake_simulator',
+                         publishers={'/contact_force': ContactForce,
+                                     '/pantograph/state': PantographState})
+        assert catenary.wait_for(lambda: node.count_publishers('/pantograph/command') == 1, 30)
+        assert catenary.wait_for(lambda: catenary.publishers['/catenary/support']
+                                 .get_subscription_count() > 0, 10)
+        for k in range(lost, lookahead + 1):        # steps 0..lost-1 never published
+            s, s_dot, s_ddot = support_motion(params, np.array([k * params.dt]))
+            msg = CatenaryState(step=k, s=float(s[0]), s_dot=float(s_dot[0]),
+                                s_ddot=float(s_ddot[0]), step_dt=0.0)
+            msg.header.stamp.sec, msg.header.stamp.nanosec = stamp_of_step(k, params.dt)
+            catenary.publishers['/catenary/support'].publish(msg)
+        assert plant.wait_for(lambda: plant.publishers['/contact_force']
+                              .get_subscription_count() > 0, 10)
+        force = ContactForce(step=0, force=-30.0)
+        force.header.stamp.sec, force.header.stamp.nanosec = stamp_of_step(0, params.dt)
+        plant.publishers['/contact_force'].publish(force)
+        commands = catenary.messages['/pantograph/command']
+        assert catenary.wait_for(lambda: any(m.step == 0 for m in commands), 30), log.read()
+    finally:
+        catenary.close()
+        if plant is not None:
+            plant.close()
+    assert all(math.isfinite(m.force) for m in commands)
+    log.seek(0)
+    text = log.read()
+    assert f'{lost} support sample(s) of steps 0..{lost - 1} never arrived' in text, text
+
+
 @pytest.mark.ros
 @pytest.mark.slow
 def test_lockstep_mpc_runs_are_bit_identical_and_equal_the_offline_loop(spawn, tmp_path):
