@@ -24,6 +24,7 @@ simulator keeps the newest command of a step, so a late solve leaves the fallbac
 from __future__ import annotations
 
 import concurrent.futures
+import gc
 import sys
 
 import numpy as np
@@ -119,6 +120,8 @@ class MpcNode(Node):
         self.dt, self.steps = grid.dt, grid.steps
         self.mpc = MpcController(model, config, self.dt, steps=self.steps)
         self._warm_up()
+        gc.collect()                # what start-up made is never scanned again: the full
+        gc.freeze()                 # collections in the run stay short (no deadline overrun)
         if self.realtime_fallback:      # numba kernels release the GIL; switch often
             self.pool = concurrent.futures.ThreadPoolExecutor(max_workers=1)
             sys.setswitchinterval(SWITCH_INTERVAL)
