@@ -201,6 +201,31 @@ def test_a_solve_past_its_deadline_applies_the_shifted_previous_plan():
     assert applied[0] == 0.0 and applied[1] != 0.0
 
 
+def test_the_command_record_follows_the_u_the_plant_applied():
+    """A realtime plant holds the previous u when a command comes late: the controller
+    takes the applied u (PantographState.u) into its record, so its predictions and
+    disturbance estimates see what the plant did, not what it was told."""
+    mpc = MpcController(REF, MpcConfig(uplift_enabled=False), 0.004, steps=100)
+    s, sd = support_stages(REF, 0.004, 100)
+    for j in range(100):
+        mpc.support_sample(j, s[j], sd[j])
+    integ = Integrator(REF, dt=0.004)
+    z, state, held, applied = integ.z0, None, 0.0, math.nan
+    commanded, plant_u = [], []
+    for k in range(30):
+        F = integ.contact_force(z, s[k, 0], sd[k, 0])
+        u = mpc.command(Measurement(step=k, force=F, state=state, applied_u=applied)).u
+        if k == 26:                                   # steps 20..25 observed by now
+            assert [mpc.commands[j][0] for j in range(15, 26)] == plant_u[15:26]
+        commanded.append(u)
+        held = held if 20 <= k < 25 else u           # five commands "arrive late"
+        plant_u.append(held)
+        state, applied = z, held
+        z = integ.step(z, held, s[k], sd[k], k)
+    differs = sum(c != p for c, p in zip(commanded[:29], plant_u[:29]))
+    assert differs >= 4 and mpc.stats.not_applied == differs
+
+
 # ------------------------------------------------------------------------ support preview
 @pytest.mark.unit
 def test_support_preview_exact_at_the_samples_interpolated_between():

@@ -58,12 +58,16 @@ class Measurement:
         z_{k-1}, the newest published state (None at k = 0).
     state_force : float
         F_{k-1} reported with that state [N] (NaN at k = 0).
+    applied_u : float
+        u_{k-1} as the plant applied it [N] (``PantographState.u``): in a realtime run a
+        late command is not applied (the plant holds the previous one); NaN = as commanded.
     """
 
     step: int
     force: float
     state: np.ndarray | None = None
     state_force: float = math.nan
+    applied_u: float = math.nan
 
 
 @dataclass
@@ -82,6 +86,7 @@ class MpcStats:
     solve_time: list = field(default_factory=list)       # wall time per solve [s]
     cost: list = field(default_factory=list)
     overruns: int = 0
+    not_applied: int = 0          # steps whose applied u differed from the command
 
 
 class MpcController:
@@ -144,6 +149,11 @@ class MpcController:
     def observe(self, meas: Measurement) -> None:
         """The data of plant step k (F_k, z_{k-1} and its F): estimates, uplift integral."""
         k = meas.step
+        if math.isfinite(meas.applied_u) and k - 1 in self.commands:
+            u, p1, uplift = self.commands[k - 1]
+            if u != meas.applied_u:           # the plant's u is the truth of the record
+                self.commands[k - 1] = (meas.applied_u, p1, uplift)
+                self.stats.not_applied += 1
         if meas.state is not None:
             self.states[k - 1] = np.asarray(meas.state, dtype=float)
             self.offset_free.observe_state(k - 1, self.states, self.commands, self.support,

@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import concurrent.futures
 import gc
+import math
 import sys
 
 import numpy as np
@@ -175,7 +176,8 @@ class MpcNode(Node):
 
     def _on_state(self, msg: PantographState):
         z = np.array([getattr(msg, name) for name in STATE_FIELDS])
-        self.states[step_of_stamp(stamp_ns(msg.header), self.dt)] = (z, msg.contact_force)
+        self.states[step_of_stamp(stamp_ns(msg.header), self.dt)] = (z, msg.contact_force,
+                                                                    msg.u)
         self._advance()
 
     def _on_support(self, msg: CatenaryState):
@@ -219,9 +221,9 @@ class MpcNode(Node):
                     f'{len(lost)} support sample(s) of steps {lost[0]}..{lost[-1]} never '
                     f'arrived (published before this node\'s subscription matched); the '
                     f'model fills them in')
-            state, state_force = self.states.pop(k - 1, (None, float('nan')))
+            state, state_force, applied = self.states.pop(k - 1, (None, math.nan, math.nan))
             meas = Measurement(step=k, force=self.forces.pop(k), state=state,
-                               state_force=state_force)
+                               state_force=state_force, applied_u=applied)
             if self.realtime_fallback:
                 self._advance_realtime(k, meas)
             else:
@@ -268,7 +270,8 @@ def _summary(node) -> str:
     return (f'[mpc] published {node.published} commands; {times.size} solves, median '
             f'{np.median(times):.2f} ms, p99 {np.percentile(times, 99):.2f} ms, max '
             f'{times.max():.2f} ms; deadline overruns {node.mpc.stats.overruns}; support '
-            f'samples lost {node.support_lost}')
+            f'samples lost {node.support_lost}; steps applied otherwise than commanded '
+            f'{node.mpc.stats.not_applied}')
 
 
 def main(args=None):
