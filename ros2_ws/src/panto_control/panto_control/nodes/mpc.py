@@ -38,6 +38,7 @@ from panto_msgs.msg import ActuatorCommand, CatenaryState, ContactForce, Pantogr
 from panto_sim.hil.core import stamp_of_step, step_of_stamp
 from panto_sim.hil.plant import taylor_stages
 from panto_sim.hil.settings import PEER_PRIORITY
+from panto_sim.model.integrator import Integrator, support_stages
 from panto_sim.model.params import PantographParameters, load_parameters
 from panto_sim.ros.node_main import apply_realtime_priority, run_node
 from panto_sim.ros.parameters import (
@@ -150,9 +151,24 @@ class MpcNode(Node):
         apply_realtime_priority(self, priority)
 
     def _warm_up(self):
-        """Compile and run the kernels once (numba), then forget that run."""
-        self.mpc.command(Measurement(step=0, force=self.mpc.config.F_ref))
-        self.mpc.reset()
+        """Run the controller's step sequence on its own model for two control intervals
+        and the lead, then forget that run: every compiled kernel and code path is loaded
+        before the run (first calls cost milliseconds each; with only the first plan warmed,
+        the commands of a realtime start came 34 plant steps late)."""
+        mpc = self.mpc
+        steps = min(self.steps, 2 * mpc.n_p + mpc.config.lead_steps + 1)
+        plant = Integrator(mpc.params, dt=self.dt)
+        s, sd = support_stages(mpc.params, self.dt, steps)
+        for k in range(steps):
+            mpc.support_sample(k, s[k], sd[k])
+        z, state, applied = plant.z0, None, math.nan
+        for k in range(steps):
+            force = plant.contact_force(z, s[k, 0], sd[k, 0])
+            mpc.advance(Measurement(step=k, force=force, state=state, applied_u=applied))
+            u = mpc.commands[k][0] if k in mpc.commands else 0.0
+            state, applied = z, u
+            z = plant.step(z, u, s[k], sd[k], k)
+        mpc.reset()
 
     def _announce(self):
         """Create the command publisher once every input subscription has a publisher.
