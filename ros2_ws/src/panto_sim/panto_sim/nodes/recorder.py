@@ -51,7 +51,7 @@ from panto_sim.ros.qos import profile
 from panto_sim.ros.recorder_gate import ProgressPublisher
 
 DRAIN_IDLE = 0.3  # [s] without a message that ends the drain after a stop signal
-DRAIN_MAX = 10.0  # [s] upper bound of the drain
+DRAIN_MAX = 3.0  # [s] upper bound of the drain (a live publisher never lets it go idle)
 BATCH_TAKE = 256  # messages taken per callback beyond the executor's one
 PROGRESS_PERIOD = 0.02  # [s] shortest interval between two progress messages
 
