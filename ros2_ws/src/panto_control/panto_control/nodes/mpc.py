@@ -32,13 +32,15 @@ import numpy as np
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 
+from panto_control.controllers.closed_loop import run_closed_loop
+from panto_control.controllers.mpc import MpcLoopController
 from panto_control.mpc.config import SUPPORT_MODES, load_config
 from panto_control.mpc.controller import Measurement, MpcController
 from panto_msgs.msg import ActuatorCommand, CatenaryState, ContactForce, PantographState
 from panto_sim.hil.core import stamp_of_step, step_of_stamp
 from panto_sim.hil.plant import taylor_stages
 from panto_sim.hil.settings import PEER_PRIORITY
-from panto_sim.model.integrator import Integrator, support_stages
+from panto_sim.model.integrator import support_stages
 from panto_sim.model.params import PantographParameters, load_parameters
 from panto_sim.ros.node_main import apply_realtime_priority, run_node
 from panto_sim.ros.parameters import (
@@ -157,17 +159,8 @@ class MpcNode(Node):
         the commands of a realtime start came 34 plant steps late)."""
         mpc = self.mpc
         steps = min(self.steps, 2 * mpc.n_p + mpc.config.lead_steps + 1)
-        plant = Integrator(mpc.params, dt=self.dt)
-        s, sd = support_stages(mpc.params, self.dt, steps)
-        for k in range(steps):
-            mpc.support_sample(k, s[k], sd[k])
-        z, state, applied = plant.z0, None, math.nan
-        for k in range(steps):
-            force = plant.contact_force(z, s[k, 0], sd[k, 0])
-            mpc.advance(Measurement(step=k, force=force, state=state, applied_u=applied))
-            u = mpc.commands[k][0] if k in mpc.commands else 0.0
-            state, applied = z, u
-            z = plant.step(z, u, s[k], sd[k], k)
+        loop = MpcLoopController(mpc, support_stages(mpc.params, self.dt, steps), steps)
+        run_closed_loop(mpc.params, loop, dt=self.dt, duration=steps * self.dt)
         mpc.reset()
 
     def _announce(self):
@@ -179,11 +172,16 @@ class MpcNode(Node):
         shows itself only when it hears its inputs (the preview of the first step then
         arrives whole).
         """
-        if self.pub is None and all(s.get_publisher_count() > 0 for s in self.inputs):
-            self.pub = self.create_publisher(ActuatorCommand, COMMAND_TOPIC, STREAM_QOS)
-            self.announce_timer.cancel()
+        if all(s.get_publisher_count() > 0 for s in self.inputs):
+            self._show_up()
             self.get_logger().info('inputs matched (contact force, state, support): command '
                                    'publisher up')
+
+    def _show_up(self):
+        """Create the command publisher (once)."""
+        if self.pub is None:
+            self.pub = self.create_publisher(ActuatorCommand, COMMAND_TOPIC, STREAM_QOS)
+            self.announce_timer.cancel()
 
     # ------------------------------------------------------------------ inputs
     def _on_force(self, msg: ContactForce):
@@ -266,9 +264,7 @@ class MpcNode(Node):
             self._publish((j, c) for j, c in fixed if not b <= j < b + len(fallback))
 
     def _publish(self, fixed):
-        if self.pub is None:          # inputs came before all were matched: show up now
-            self.pub = self.create_publisher(ActuatorCommand, COMMAND_TOPIC, STREAM_QOS)
-            self.announce_timer.cancel()
+        self._show_up()               # inputs may come before all are matched
         for k, command in fixed:
             msg = ActuatorCommand()
             msg.header.stamp.sec, msg.header.stamp.nanosec = stamp_of_step(k, self.dt)

@@ -32,7 +32,7 @@ from panto_sim.hil.core import (
     same_input,
     taylor_stages,
 )
-from panto_sim.hil.realtime import make_realtime, pace
+from panto_sim.hil.realtime import pace, realtime_setup
 from panto_sim.hil.settings import PlantSettings
 from panto_sim.hil.status import input_report, status_values
 from panto_sim.model.integrator import Integrator, SimulationError
@@ -325,12 +325,7 @@ class Plant:
         return True
 
     def set_realtime_priority(self) -> None:
-        problems = make_realtime(self.settings.realtime_priority)
-        if problems:
-            self.io.log('warn', f'realtime set-up incomplete: {"; ".join(problems)}')
-        else:
-            self.io.log('info', f'SCHED_FIFO priority {self.settings.realtime_priority} for '
-                                f'every thread, memory locked')
+        self.io.log(*realtime_setup(self.settings.realtime_priority))
 
     def pace(self, deadline: float) -> None:
         """Realtime: process input callbacks until the wall-clock deadline."""

@@ -45,6 +45,14 @@ def make_realtime(priority: int) -> list:
     return problems
 
 
+def realtime_setup(priority: int) -> tuple:
+    """:func:`make_realtime` and its report: ('info' or 'warn', one line) to log."""
+    problems = make_realtime(priority)
+    if problems:
+        return 'warn', f'realtime set-up incomplete: {"; ".join(problems)}'
+    return 'info', f'SCHED_FIFO priority {priority} for every thread, memory locked'
+
+
 def pace(io, deadline: float, margin: float) -> None:
     """Process input callbacks (``io.spin_once``) until the wall-clock ``deadline``
     (perf_counter [s]); the last ``margin`` [s] spins without sleeping."""

@@ -26,7 +26,7 @@ from rclpy.duration import Duration
 from rclpy.executors import ExternalShutdownException
 from rclpy.experimental import EventsExecutor
 
-from panto_sim.hil.realtime import make_realtime
+from panto_sim.hil.realtime import realtime_setup
 
 #: Wall time a node waits at exit for its subscribers' acknowledgments, in all [s].
 FLUSH_TIMEOUT = 2.0
@@ -129,12 +129,8 @@ def apply_realtime_priority(node, priority: int) -> None:
     """
     if priority <= 0:
         return
-    problems = make_realtime(priority)
-    if problems:
-        node.get_logger().warn(f'realtime set-up incomplete: {"; ".join(problems)}')
-    else:
-        node.get_logger().info(f'SCHED_FIFO priority {priority} for every thread, '
-                               'memory locked')
+    level, text = realtime_setup(priority)
+    getattr(node.get_logger(), level)(text)
 
 
 def spin(node) -> int:
