@@ -228,8 +228,9 @@ def test_exit_flush_waits_for_live_subscribers_and_names_a_silent_one(python_chi
         node = rclpy.create_node('flush_publisher', context=context)
         publisher = node.create_publisher(ContactForce, '/flush_test', STREAM_QOS)
         deadline = time.monotonic() + 20
-        while publisher.get_subscription_count() < 1 and time.monotonic() < deadline:
-            time.sleep(0.05)
+        while (publisher.get_subscription_count() < 1 or 'slow_subscriber' not in
+               node.get_node_names()) and time.monotonic() < deadline:
+            time.sleep(0.05)          # matched, and its node name discovered (it lags)
         publisher.publish(ContactForce(step=1))
         assert flush_publishers(node, timeout=10.0)         # a live reliable subscriber acks
         os.kill(child.pid, signal.SIGSTOP)                  # alive for DDS, acks nothing
