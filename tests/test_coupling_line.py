@@ -242,7 +242,7 @@ def test_a_realtime_run_forms_each_prediction_from_the_map_of_the_step_before(sh
     io.offset_of[40] = 1e-7                      # m: the own p_40 disagrees with the map
     settings = PlantSettings(mode='realtime', catenary=f'elastic:{short_line}',
                              real_time_factor=1000.0, startup_timeout=1.0)
-    plant = io.plant = Plant(params, settings, io)
+    plant = io.plant = Plant(params, settings, io, discovery_settle=0.0)
     assert plant.run() == 0
     offline = run_coupled(params, ElasticLine(description, ELASTIC_DT))
     stats = plant.stats

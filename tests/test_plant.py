@@ -144,7 +144,7 @@ class FakeIO:
 def make_plant(params, law=None, support=True, **settings):
     settings.setdefault('startup_timeout', 0.5)
     io = FakeIO(params, law, support)
-    plant = Plant(params, PlantSettings(**settings), io)
+    plant = Plant(params, PlantSettings(**settings), io, discovery_settle=0.0)
     io.plant = plant
     return plant, io
 
@@ -258,7 +258,7 @@ def test_missing_support_first_step_stops_lockstep(params):
 
 
 def test_a_command_in_a_run_without_controller_is_cross_talk(params):
-    plant, io = make_plant(params, command_publishers=0)
+    plant, io = make_plant(params, command_publishers=0, command_timeout=0.1)
     io.command_hook = lambda k, force: k == 10 and plant.on_command(k, 3.0)
     assert plant.run() == 1
     assert 'cross-talk' in io.logs[-2][1] and plant.k == 11

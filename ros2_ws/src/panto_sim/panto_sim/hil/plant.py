@@ -97,10 +97,15 @@ class Plant:
         The node settings (mode, timeouts, policies, limits).
     io : PlantIO
         Transport of inputs and outputs.
+    discovery_settle : float
+        Wall time [s] to go on delivering inputs once the peers are discovered, before the
+        first step (DDS endpoint matching); an in-process transport needs none.
     """
 
-    def __init__(self, params, settings: PlantSettings, io: PlantIO):
+    def __init__(self, params, settings: PlantSettings, io: PlantIO,
+                 discovery_settle: float = DISCOVERY_SETTLE):
         self.params, self.settings, self.io = params, settings, io
+        self.discovery_settle = discovery_settle
         self.integrator = Integrator(params)
         self.dt, self.steps = params.dt, params.steps
         self.gate = CommandGate(u_max=settings.u_max, limit_policy=settings.command_limit_policy)
@@ -441,7 +446,7 @@ class Plant:
                 if s.mode == 'lockstep' or 'subscriber' in what:
                     raise RunStopped(f'no {what} after {s.startup_timeout:g} s')
                 self.io.log('warn', f'no {what}; running without it')
-        end = time.monotonic() + DISCOVERY_SETTLE
+        end = time.monotonic() + self.discovery_settle
         while time.monotonic() < end:
             self.io.spin_once(0.05)
         self.check_interfaces()
