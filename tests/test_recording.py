@@ -18,6 +18,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 from helpers import PANTO, REPO, panto
+from hil_helpers import Listener
+
+from panto_msgs.msg import ContactForce
 
 EMULATOR = str(REPO / 'tests' / 'run_emulator.py')
 ALL_TOPICS = ['/pantograph/state', '/contact_force', '/catenary/support',
@@ -376,15 +379,17 @@ def test_signal_mid_run_leaves_a_complete_file(sig, ros_env, tmp_path):
     output = tmp_path / 'stopped.mcap'
     rate = 250.0  # steps per second of wall time
     procs = Procs(ros_env)
+    listener = Listener({'/contact_force': ContactForce})
     try:
         rec = procs.start(recorder_cmd(output))
         emu = procs.start(emulator_cmd(3000, 0.002, rate=rate))
         read_json_line(emu, 'ready')
-        started = time.monotonic()
-        time.sleep(2.0)
-        published_before = (time.monotonic() - started) * rate
+        forces = listener.messages['/contact_force']
+        assert listener.wait_for(lambda: len(forces) >= 2 * rate, 120)
+        published_before = len(forces)      # seen by another subscriber before the signal
         code, _, err = stop(rec, sig)
     finally:
+        listener.close()
         procs.stop_all()
     assert code == 0, err
     run = open_run(str(output))  # complete: has its summary
@@ -408,18 +413,21 @@ def test_sigkill_then_recover(ros_env, tmp_path):
     fixed = tmp_path / 'fixed.mcap'
     rate = 250.0
     procs = Procs(ros_env)
+    listener = Listener({'/contact_force': ContactForce})
     try:
         rec = procs.start(recorder_cmd(output, flush_period=0.5))
         emu = procs.start(emulator_cmd(1500, 0.002, rate=rate))
         read_json_line(emu, 'ready')
-        started = time.monotonic()
-        time.sleep(3.0)
-        killed_at = (time.monotonic() - started) * rate
+        forces = listener.messages['/contact_force']
+        assert listener.wait_for(lambda: len(forces) >= 2 * rate, 120)
+        flushed_by_now = len(forces)     # published; the recorder flushes 4 times before...
+        time.sleep(2.0)                  # ...the kill (flush_period = 0.5 s of wall time)
         os.killpg(rec.pid, signal.SIGKILL)
         rec.wait(timeout=10)
         assert read_json_line(emu, 'counts')  # the run itself is unaffected
         assert emu.wait(timeout=30) == 0
     finally:
+        listener.close()
         procs.stop_all()
     with pytest.raises(RunFileError, match='truncated'):
         open_run(str(output))
@@ -428,8 +436,8 @@ def test_sigkill_then_recover(ros_env, tmp_path):
     run = open_run(str(fixed))
     steps = run.series('/pantograph/state')['step']
     assert np.array_equal(steps, np.arange(len(steps)))
-    # flushed every 0.5 s: at most about that much (plus scheduling slack) is lost
-    assert len(steps) >= killed_at - 1.0 * rate, (len(steps), killed_at)
+    # flushed every 0.5 s: what was published 2 s before the kill is in the file
+    assert len(steps) >= flushed_by_now, (len(steps), flushed_by_now)
     assert run.parameters().dt == 0.002  # panto_run metadata survived
     check = subprocess.run(['rerun', 'mcap', 'check', str(fixed)], capture_output=True,
                            text=True, timeout=120)

@@ -57,15 +57,26 @@ def recorder(spawn, tmp_path, output, **parameters):
     return spawn(cmd, stdout=log, stderr=log), log
 
 
-def stall(proc, after_steps_log, seconds):
-    """SIGSTOP ``proc`` for ``seconds`` once the simulator log shows its first step."""
-    deadline = time.monotonic() + 60
-    while time.monotonic() < deadline and 'first step' not in after_steps_log.read_text():
-        time.sleep(0.05)
-    time.sleep(1.0)
+def stall(proc, listener, resume_when, after_step=100):
+    """SIGSTOP ``proc`` once the run has published step ``after_step`` (seen by ``listener``,
+    so the recorder has been receiving), SIGCONT when ``resume_when(steps published during
+    the stall)`` holds."""
+    def newest():
+        forces = listener.messages['/contact_force']
+        return forces[-1].step if forces else -1
+    assert listener.wait_for(lambda: newest() >= after_step, 120), 'the run did not start'
     os.kill(proc.pid, signal.SIGSTOP)
-    time.sleep(seconds)
-    os.kill(proc.pid, signal.SIGCONT)
+    stopped_at = newest()
+    try:
+        listener.wait_for(lambda: resume_when(newest() - stopped_at), 180)
+    finally:
+        os.kill(proc.pid, signal.SIGCONT)
+
+
+def held_for(seconds):
+    """A stall of ``seconds`` of wall time, whatever the plant publishes meanwhile."""
+    end = time.monotonic() + seconds
+    return lambda published: time.monotonic() >= end
 
 
 def stop_recorder(proc, log):
@@ -80,7 +91,11 @@ def test_stalled_recorder_holds_the_lockstep_plant_and_loses_nothing(spawn, tmp_
     output = tmp_path / 'stalled.mcap'
     rec, log = recorder(spawn, tmp_path, output)
     simulator, _, logs = start_run(spawn, tmp_path, 0.001, 8.0)
-    stall(rec, tmp_path / 'simulator.log', 4.0)
+    listener = Listener({'/contact_force': ContactForce})
+    try:
+        stall(rec, listener, held_for(4.0))
+    finally:
+        listener.close()
     simulator_log = finish(simulator, logs, timeout=180)
     assert 'acknowledged' not in simulator_log, simulator_log    # nothing lost: no warning
     text = stop_recorder(rec, log)
@@ -89,13 +104,17 @@ def test_stalled_recorder_holds_the_lockstep_plant_and_loses_nothing(spawn, tmp_
 
 
 def test_recorder_that_loses_messages_reports_every_lost_step(spawn, tmp_path):
-    """No backpressure and a keep-last queue of 50: a 3 s stall overwrites messages; the
-    steps missing from the file are exactly the ones reported, by the recorder (log and
-    panto_integrity) and by resimulate, which fails."""
+    """No backpressure and a keep-last queue of 50: a stall over 1000 published steps
+    overwrites messages; the steps missing from the file are exactly the ones reported, by
+    the recorder (log and panto_integrity) and by resimulate, which fails."""
     output = tmp_path / 'lossy.mcap'
     rec, log = recorder(spawn, tmp_path, output, queue_depth=50, pace_plant='false')
     simulator, _, logs = start_run(spawn, tmp_path, 0.001, 8.0)
-    stall(rec, tmp_path / 'simulator.log', 3.0)
+    listener = Listener({'/contact_force': ContactForce})
+    try:        # 20 queues' worth of steps published while the recorder takes nothing
+        stall(rec, listener, lambda published: published >= 1000)
+    finally:
+        listener.close()
     finish(simulator, logs, timeout=180)
     text = stop_recorder(rec, log)
     run = open_run(str(output))
