@@ -10,7 +10,14 @@ import pytest
 import scipy.linalg
 import scipy.sparse.linalg
 
-from panto_sim.catenary.banded import BandedCholesky, band_to_sparse, symv
+from panto_sim.catenary.banded import (
+    BandedCholesky,
+    band_to_sparse,
+    lower_band,
+    symv,
+    symv_both_into,
+    symv_pair_into,
+)
 from panto_sim.catenary.description import (
     CatenaryDescription,
     CatenaryError,
@@ -306,6 +313,24 @@ def test_banded_cholesky_matches_lapack(reference):
     assert np.abs(BandedCholesky(line.A).solve(rhs) - expected).max() \
         < 1e-12 * np.abs(expected).max()
     assert np.allclose(symv(line.M, rhs), band_to_sparse(line.M) @ rhs, rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize('n, b', [(1, 0), (4, 3), (7, 3), (10, 5), (11, 5), (60, 5)])
+def test_fused_band_products_equal_sparse_products(n, b):
+    """A x + B y and (A x, B x) in one pass, the band's cut end rows included."""
+    rng = np.random.default_rng(n + b)
+    A, B = (rng.standard_normal((n, n)) for _ in range(2))
+    A, B = (np.triu(np.tril(m + m.T, b), -b) for m in (A, B))
+    x, y = rng.standard_normal(n), rng.standard_normal(n)
+    pair, a_x, b_x = np.empty(n), np.empty(n), np.empty(n)
+    symv_pair_into(lower_band(A, b), x, lower_band(B, b), y, pair)
+    symv_both_into(lower_band(A, b), lower_band(B, b), x, a_x, b_x)
+    assert np.allclose(pair, A @ x + B @ y, rtol=0, atol=1e-12)
+    assert np.allclose(a_x, A @ x, rtol=0, atol=1e-12)
+    assert np.allclose(b_x, B @ x, rtol=0, atol=1e-12)
+    assert np.array_equal(lower_band(A, b), lower_band(band_to_sparse(lower_band(A, b)), b))
+    with pytest.raises(ValueError, match='beyond the bandwidth'):
+        lower_band(np.ones((3, 3)), 1)
 
 
 def test_moving_load_starts_at_rest_and_lifts_the_wire(reference):

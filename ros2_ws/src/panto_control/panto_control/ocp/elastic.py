@@ -34,6 +34,7 @@ import numpy as np
 from panto_control.ocp.config import FeedforwardConfig
 from panto_control.ocp.coupled_step import coupled_step_jacobian
 from panto_control.ocp.line_model import (
+    KERNEL_COEF,
     LinearLine,
     LineState,
     line_advance,
@@ -72,8 +73,8 @@ def coupled_forward(P, z0, held, dt, dep, ind, projection, with_jac, L, cidx, cN
     sd = 0.0
     for q in range(4):
         s += cN[0, q] * d[cidx[0, q]]
-        sd += cN[0, q] * v[cidx[0, q]] + L[7][3] * cdN[0, q] * d[cidx[0, q]]
-    sd += L[7][3] * prof[0, 1]
+        sd += cN[0, q] * v[cidx[0, q]] + L[KERNEL_COEF][3] * cdN[0, q] * d[cidx[0, q]]
+    sd += L[KERNEL_COEF][3] * prof[0, 1]
     force = kernels.contact_force(P, z, s, sd)
     Z[0] = z
     F[0] = force

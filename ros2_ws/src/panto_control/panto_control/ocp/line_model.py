@@ -5,7 +5,7 @@ For a fixed set of taut droppers the line is linear about its static state:
     M a + C v + K d = e(x_c) F,       e(x) the Hermite load vector of the contact wire at x,
 
 integrated by the implicit Newmark average-acceleration rule at the step h (the simulator's
-scheme, issue model of :mod:`panto_sim.catenary`), with K_eff = K + (2/h) C + (4/h^2) M
+scheme, :mod:`panto_sim.catenary`), with K_eff = K + (2/h) C + (4/h^2) M
 factorized once (banded Cholesky after a reverse Cuthill-McKee ordering):
 
     d_free = K_eff^-1 [M (4/h^2 d + 4/h v + a) + C (2/h d + v)],   g = K_eff^-1 e(x_{k+1})
@@ -25,100 +25,32 @@ from dataclasses import dataclass
 
 import numba
 import numpy as np
-import scipy.linalg
 import scipy.sparse as sp
 from scipy.sparse.csgraph import reverse_cuthill_mckee
 
-from panto_sim.catenary.banded import band_to_sparse
+from panto_sim.catenary.banded import (
+    BandedCholesky,
+    band_to_sparse,
+    lower_band,
+    solve_into,
+    symv_both_into,
+    symv_pair_into,
+)
+from panto_sim.catenary.kernels import local_solve
 
 _jit = numba.njit(cache=True, fastmath=False, nogil=True)
 
 
+#: Position of the step coefficients (a1, a2, b1, V) in :attr:`LinearLine.kernel`.
+KERNEL_COEF = 5
 @_jit
-def band_solve(Ut, rhs, out):
-    """x = (U^T U)^-1 rhs into ``out``; U upper banded, stored by rows of its transpose:
-    Ut[j, b + i - j] = U[i, j] (j - b <= i <= j), so each column's band is contiguous."""
-    n, b = Ut.shape[0], Ut.shape[1] - 1
-    for j in range(n):                                    # U^T y = rhs
-        acc = rhs[j]
-        for i in range(max(0, j - b), j):
-            acc -= Ut[j, b + i - j] * out[i]
-        out[j] = acc / Ut[j, b]
-    for i in range(n - 1, -1, -1):                        # U x = y
-        acc = out[i]
-        for j in range(i + 1, min(n, i + b + 1)):
-            acc -= Ut[j, b + i - j] * out[j]
-        out[i] = acc / Ut[i, b]
-
-
-#: Relative size below which :func:`local_band_solve` treats its solution as zero.
-LOCAL_TOLERANCE = 1e-20
-
-
-@_jit
-def local_band_solve(Ut, idx, weights, out):
-    """out = (U^T U)^-1 e for e = sum weights e_idx, computed only where it is not ~0.
-
-    K_eff is dominated by 4/h^2 M, so its inverse applied to a point load decays by orders
-    of magnitude per element: both sweeps stop once b rows in a row are below
-    LOCAL_TOLERANCE times the peak (the rest is zero in this solution). ``out`` is zeroed.
-    """
-    n, b = Ut.shape[0], Ut.shape[1] - 1
-    for i in range(n):
-        out[i] = 0.0
-    first, last = n, -1
-    for m in range(idx.shape[0]):
-        if weights[m] != 0.0:
-            out[idx[m]] += weights[m]
-            first = min(first, idx[m])
-            last = max(last, idx[m])
-    if last < 0:
-        return
-    peak, quiet, end = 0.0, 0, n
-    for j in range(first, n):                             # U^T y = e from the first load
-        acc = out[j]
-        for i in range(max(first, j - b), j):
-            acc -= Ut[j, b + i - j] * out[i]
-        acc /= Ut[j, b]
-        out[j] = acc
-        peak = max(peak, abs(acc))
-        if j > last and abs(acc) <= LOCAL_TOLERANCE * peak:
-            quiet += 1
-            if quiet >= b:
-                end = j + 1
-                break
-        else:
-            quiet = 0
-    if end < n:
-        for j in range(end - b, end):
-            out[j] = 0.0
-        end -= b
-    peak, quiet = 0.0, 0
-    for i in range(end - 1, -1, -1):                      # U x = y down from there
-        acc = out[i]
-        for j in range(i + 1, min(end, i + b + 1)):
-            acc -= Ut[j, b + i - j] * out[j]
-        acc /= Ut[i, b]
-        out[i] = acc
-        peak = max(peak, abs(acc))
-        if i < first and abs(acc) <= LOCAL_TOLERANCE * peak:
-            quiet += 1
-            if quiet >= b:
-                for q in range(i, i + b):
-                    out[q] = 0.0
-                break
-        else:
-            quiet = 0
-
-
-@_jit
-def csr_matvec(indptr, indices, data, x, out):
-    """out = A x for A in CSR arrays."""
-    for i in range(indptr.shape[0] - 1):
-        acc = 0.0
-        for p in range(indptr[i], indptr[i + 1]):
-            acc += data[p] * x[indices[p]]
-        out[i] = acc
+def local_band_solve(rows, cols, inv_diag, idx, weights, out):
+    """out = K_eff^-1 e for e = sum weights e_idx (zero weights: padding), zero where the
+    solution is ~0 (:func:`panto_sim.catenary.kernels.local_solve`: K_eff is dominated by
+    4/h^2 M, so its inverse applied to a point load decays by orders of magnitude per
+    element)."""
+    out[:] = 0.0
+    local_solve(rows, cols, inv_diag, idx, weights, out, np.zeros(2, dtype=np.int64))
 
 
 @_jit
@@ -134,22 +66,19 @@ def line_predict(L, i0, N0, dN0, p0, i1, N1, dN1, p1, d, v, a, work, d_free, g, 
     """The prediction of one step (permuted DOF): y (4,) = (s_k, s_dot_k, s_free,
     s_dot_free), d_free and g = K_eff^-1 e(x_{k+1}); returns (c_s, c_s_dot).
 
-    ``L`` = (U, M indptr, indices, data, C indptr, indices, data, (a1, a2, b1, V));
+    ``L`` = (K_eff's factor rows, cols, inv_diag; M, C in lower band form; (a1, a2, b1, V));
     i/N/dN: the contact wire's DOF, shape values and slopes at x_k (0) and x_{k+1} (1);
     p0/p1: the static profile (s_0, s_0') there; ``work`` (3, n) scratch.
     """
-    U, Mi, Mj, Mv, Ci, Cj, Cv, coef = L
+    rows, cols, inv_diag, band_m, band_c, coef = L
     a1, a2, b1, V = coef[0], coef[1], coef[2], coef[3]
     n = d.shape[0]
     for q in range(n):
         work[0, q] = a1 * d[q] + a2 * v[q] + a[q]
         work[1, q] = b1 * d[q] + v[q]
-    csr_matvec(Mi, Mj, Mv, work[0], work[2])
-    csr_matvec(Ci, Cj, Cv, work[1], work[0])
-    for q in range(n):
-        work[2, q] += work[0, q]
-    band_solve(U, work[2], d_free)
-    local_band_solve(U, i1, N1, g)
+    symv_pair_into(band_m, work[0], band_c, work[1], work[2])
+    solve_into(rows, cols, inv_diag, work[2], d_free)
+    local_band_solve(rows, cols, inv_diag, i1, N1, g)
     y[0] = p0[0] + _dot4(i0, N0, d)
     y[1] = _dot4(i0, N0, v) + V * (p0[1] + _dot4(i0, dN0, d))
     y[2] = p1[0] + _dot4(i1, N1, d_free)
@@ -165,7 +94,7 @@ def line_predict(L, i0, N0, dN0, p0, i1, N1, dN1, p1, d, v, a, work, d_free, g, 
 @_jit
 def line_advance(L, d, v, a, d_free, g, force):
     """The state at k+1 in place with F_{k+1} = ``force`` on the wire."""
-    coef = L[7]
+    coef = L[KERNEL_COEF]
     a1, a2, b1 = coef[0], coef[1], coef[2]
     for q in range(d.shape[0]):
         d1 = d_free[q] + g[q] * force
@@ -178,7 +107,7 @@ def line_advance(L, d, v, a, d_free, g, force):
 @_jit
 def line_force_adjoint(L, lam_d, lam_v, lam_a, g):
     """dJ/dF_{k+1} through the line: (lam_d + 2/h lam_v + 4/h^2 lam_a)^T g."""
-    coef = L[7]
+    coef = L[KERNEL_COEF]
     acc = 0.0
     for q in range(g.shape[0]):
         acc += (lam_d[q] + coef[2] * lam_v[q] + coef[0] * lam_a[q]) * g[q]
@@ -191,16 +120,15 @@ def line_transpose(L, i0, N0, dN0, i1, N1, dN1, lam_d, lam_v, lam_a, lam_y, work
 
     One K_eff solve (K_eff, M, C symmetric: the transposed factorization is the same).
     """
-    U, Mi, Mj, Mv, Ci, Cj, Cv, coef = L
+    rows, cols, inv_diag, band_m, band_c, coef = L
     a1, a2, b1, V = coef[0], coef[1], coef[2], coef[3]
     n = lam_d.shape[0]
     for q in range(n):
         work[0, q] = lam_d[q] + b1 * lam_v[q] + a1 * lam_a[q]
     for q in range(i1.shape[0]):
         work[0, i1[q]] += (lam_y[2] + b1 * lam_y[3]) * N1[q] + V * lam_y[3] * dN1[q]
-    band_solve(U, work[0], work[1])
-    csr_matvec(Mi, Mj, Mv, work[1], work[0])
-    csr_matvec(Ci, Cj, Cv, work[1], work[2])
+    solve_into(rows, cols, inv_diag, work[0], work[1])
+    symv_both_into(band_m, band_c, work[1], work[0], work[2])
     for q in range(n):
         Mw, Cw = work[0, q], work[2, q]
         lv, la = lam_v[q], lam_a[q]
@@ -218,7 +146,7 @@ def line_transpose(L, i0, N0, dN0, i1, N1, dN1, lam_d, lam_v, lam_a, lam_y, work
 @_jit
 def line_load(L, i1, N1, g):
     """g = K_eff^-1 e(x) for the contact vector (i1, N1)."""
-    local_band_solve(L[0], i1, N1, g)
+    local_band_solve(L[0], L[1], L[2], i1, N1, g)
 
 
 @dataclass
@@ -277,21 +205,15 @@ class LinearLine:
         self.perm = perm
         self.inv_perm = np.empty_like(perm)
         self.inv_perm[perm] = np.arange(self.n)
-        Kp = K_eff[perm][:, perm].tocoo()
-        bandwidth = _bandwidth(Kp)
-        ab = np.zeros((bandwidth + 1, self.n))
-        upper = Kp.row <= Kp.col
-        ab[bandwidth + Kp.row[upper] - Kp.col[upper], Kp.col[upper]] = Kp.data[upper]
-        U = scipy.linalg.cholesky_banded(ab, lower=False)
-        self.bandwidth = bandwidth
         self.M, self.C, self.K = (A[perm][:, perm].tocsr() for A in (M, C, K))
+        K_eff = K_eff[perm][:, perm]
+        self.bandwidth = bandwidth = _bandwidth(K_eff)
+        factor = BandedCholesky(lower_band(K_eff, bandwidth))
         self.x0, self.speed = float(x0), float(speed)
         self._contact, self._profile = contact, profile
         coef = np.array([self.alpha1, self.alpha2, self.beta1, self.speed])
-        self.kernel = (np.ascontiguousarray(U.T),
-                       self.M.indptr.astype(np.int64), self.M.indices.astype(np.int64),
-                       self.M.data.copy(), self.C.indptr.astype(np.int64),
-                       self.C.indices.astype(np.int64), self.C.data.copy(), coef)
+        self.kernel = (factor.rows, factor.cols, factor.inv_diag,
+                       lower_band(self.M, bandwidth), lower_band(self.C, bandwidth), coef)
         self._work = np.empty((3, self.n))
 
     # -- geometry ----------------------------------------------------------------------
@@ -332,7 +254,7 @@ class LinearLine:
     def solve(self, b) -> np.ndarray:
         """K_eff^-1 b (K_eff symmetric: also the transposed solve)."""
         out = np.empty(self.n)
-        band_solve(self.kernel[0], np.ascontiguousarray(b, dtype=float), out)
+        solve_into(*self.kernel[:3], np.ascontiguousarray(b, dtype=float), out)
         return out
 
     def contact_point(self, state: LineState, x):

@@ -134,7 +134,8 @@ def local_solve(rows, cols, inv_diag, dofs, weights, out, span):
     """out = A^-1 (sum weights e_dofs), computed and written only where it is not ~0.
 
     ``out`` must be zero outside ``span`` of the previous call (it is cleared there first);
-    on return ``span = [lo, hi)`` bounds the nonzero entries.
+    on return ``span = [lo, hi)`` bounds the nonzero entries. Entries of weight 0 load
+    nothing (the padding of a contact table).
     """
     n = rows.shape[0]
     b = rows.shape[1] - 1
@@ -143,6 +144,8 @@ def local_solve(rows, cols, inv_diag, dofs, weights, out, span):
     first = n
     last = -1
     for m in range(dofs.shape[0]):
+        if weights[m] == 0.0:
+            continue
         out[dofs[m]] += weights[m]
         first = min(first, dofs[m])
         last = max(last, dofs[m])
