@@ -84,4 +84,5 @@ def small_catenary(h, spans=2, span=55.0, le=1.0, x0=10.0, speed=83.333,
 
     if matrices:
         return M, C, K, contact, profile
-    return LinearLine(M, C, K, h, contact, x0=x0, speed=speed, profile=profile)
+    return LinearLine(M, K, h, contact, alpha=0.0125, beta=1e-4, x0=x0, speed=speed,
+                      profile=profile)

@@ -15,8 +15,6 @@ from panto_sim.catenary.banded import (
     band_to_sparse,
     lower_band,
     symv,
-    symv_both_into,
-    symv_pair_into,
 )
 from panto_sim.catenary.description import (
     CatenaryDescription,
@@ -315,20 +313,11 @@ def test_banded_cholesky_matches_lapack(reference):
     assert np.allclose(symv(line.M, rhs), band_to_sparse(line.M) @ rhs, rtol=0, atol=1e-12)
 
 
-@pytest.mark.parametrize('n, b', [(1, 0), (4, 3), (7, 3), (10, 5), (11, 5), (60, 5)])
-def test_fused_band_products_equal_sparse_products(n, b):
-    """A x + B y and (A x, B x) in one pass, the band's cut end rows included."""
-    rng = np.random.default_rng(n + b)
-    A, B = (rng.standard_normal((n, n)) for _ in range(2))
-    A, B = (np.triu(np.tril(m + m.T, b), -b) for m in (A, B))
-    x, y = rng.standard_normal(n), rng.standard_normal(n)
-    pair, a_x, b_x = np.empty(n), np.empty(n), np.empty(n)
-    symv_pair_into(lower_band(A, b), x, lower_band(B, b), y, pair)
-    symv_both_into(lower_band(A, b), lower_band(B, b), x, a_x, b_x)
-    assert np.allclose(pair, A @ x + B @ y, rtol=0, atol=1e-12)
-    assert np.allclose(a_x, A @ x, rtol=0, atol=1e-12)
-    assert np.allclose(b_x, B @ x, rtol=0, atol=1e-12)
-    assert np.array_equal(lower_band(A, b), lower_band(band_to_sparse(lower_band(A, b)), b))
+def test_lower_band_form_round_trips_and_refuses_entries_beyond_the_band():
+    rng = np.random.default_rng(3)
+    A = rng.standard_normal((12, 12))
+    A = np.triu(np.tril(A + A.T, 4), -4)
+    assert np.array_equal(band_to_sparse(lower_band(A, 4)).toarray(), A)
     with pytest.raises(ValueError, match='beyond the bandwidth'):
         lower_band(np.ones((3, 3)), 1)
 

@@ -12,6 +12,15 @@ factorized once (banded Cholesky after a reverse Cuthill-McKee ordering):
     d_{k+1} = d_free + g F_{k+1},  v_{k+1} = 2/h (d_{k+1} - d_k) - v_k,
     a_{k+1} = 4/h^2 (d_{k+1} - d_k) - 4/h v_k - a_k.
 
+The damping is Rayleigh's, C = alpha M + beta K, so with K_eff = c_k K + c_m M
+(c_k = 1 + 2 beta/h, c_m = 4/h^2 + 2 alpha/h) the step needs one product with M:
+
+    K_eff^-1 [M x1 + C x2] = K_eff^-1 M (x1 + q x2) + r x2,   q = alpha - beta c_m / c_k,
+    r = beta / c_k,
+
+and the transposed step C w = q M w + r K_eff w (the simulator's kernels use the same
+identity, :func:`panto_sim.catenary.kernels.prepare_step`).
+
 The contact point: s = s_0(x) + e(x)^T d (s_0 the static profile), s_dot = e^T v + V (s_0'
 + e'^T d) (the convective term at speed V). :meth:`LinearLine.prediction` gives the affine
 map of the step in F_{k+1} that the coupled step of :mod:`panto_sim.catenary.coupling` uses,
@@ -33,16 +42,15 @@ from panto_sim.catenary.banded import (
     band_to_sparse,
     lower_band,
     solve_into,
-    symv_both_into,
-    symv_pair_into,
+    symv_into,
 )
 from panto_sim.catenary.kernels import local_solve
 
 _jit = numba.njit(cache=True, fastmath=False, nogil=True)
 
 
-#: Position of the step coefficients (a1, a2, b1, V) in :attr:`LinearLine.kernel`.
-KERNEL_COEF = 5
+#: Position of the step coefficients (a1, a2, b1, V, q, r) in :attr:`LinearLine.kernel`.
+KERNEL_COEF = 4
 @_jit
 def local_band_solve(rows, cols, inv_diag, idx, weights, out):
     """out = K_eff^-1 e for e = sum weights e_idx (zero weights: padding), zero where the
@@ -66,18 +74,21 @@ def line_predict(L, i0, N0, dN0, p0, i1, N1, dN1, p1, d, v, a, work, d_free, g, 
     """The prediction of one step (permuted DOF): y (4,) = (s_k, s_dot_k, s_free,
     s_dot_free), d_free and g = K_eff^-1 e(x_{k+1}); returns (c_s, c_s_dot).
 
-    ``L`` = (K_eff's factor rows, cols, inv_diag; M, C in lower band form; (a1, a2, b1, V));
-    i/N/dN: the contact wire's DOF, shape values and slopes at x_k (0) and x_{k+1} (1);
-    p0/p1: the static profile (s_0, s_0') there; ``work`` (3, n) scratch.
+    ``L`` = (K_eff's factor rows, cols, inv_diag; M in lower band form; (a1, a2, b1, V, q,
+    r)); i/N/dN: the contact wire's DOF, shape values and slopes at x_k (0) and x_{k+1}
+    (1); p0/p1: the static profile (s_0, s_0') there; ``work`` (3, n) scratch.
     """
-    rows, cols, inv_diag, band_m, band_c, coef = L
-    a1, a2, b1, V = coef[0], coef[1], coef[2], coef[3]
+    rows, cols, inv_diag, band_m, coef = L
+    a1, a2, b1, V, q_mix, r_mix = coef[0], coef[1], coef[2], coef[3], coef[4], coef[5]
     n = d.shape[0]
     for q in range(n):
-        work[0, q] = a1 * d[q] + a2 * v[q] + a[q]
-        work[1, q] = b1 * d[q] + v[q]
-    symv_pair_into(band_m, work[0], band_c, work[1], work[2])
+        x2 = b1 * d[q] + v[q]
+        work[0, q] = a1 * d[q] + a2 * v[q] + a[q] + q_mix * x2
+        work[1, q] = r_mix * x2
+    symv_into(band_m, work[0], work[2])
     solve_into(rows, cols, inv_diag, work[2], d_free)
+    for q in range(n):
+        d_free[q] += work[1, q]
     local_band_solve(rows, cols, inv_diag, i1, N1, g)
     y[0] = p0[0] + _dot4(i0, N0, d)
     y[1] = _dot4(i0, N0, v) + V * (p0[1] + _dot4(i0, dN0, d))
@@ -120,17 +131,18 @@ def line_transpose(L, i0, N0, dN0, i1, N1, dN1, lam_d, lam_v, lam_a, lam_y, work
 
     One K_eff solve (K_eff, M, C symmetric: the transposed factorization is the same).
     """
-    rows, cols, inv_diag, band_m, band_c, coef = L
-    a1, a2, b1, V = coef[0], coef[1], coef[2], coef[3]
+    rows, cols, inv_diag, band_m, coef = L
+    a1, a2, b1, V, q_mix, r_mix = coef[0], coef[1], coef[2], coef[3], coef[4], coef[5]
     n = lam_d.shape[0]
     for q in range(n):
         work[0, q] = lam_d[q] + b1 * lam_v[q] + a1 * lam_a[q]
     for q in range(i1.shape[0]):
         work[0, i1[q]] += (lam_y[2] + b1 * lam_y[3]) * N1[q] + V * lam_y[3] * dN1[q]
-    solve_into(rows, cols, inv_diag, work[0], work[1])
-    symv_both_into(band_m, band_c, work[1], work[0], work[2])
+    solve_into(rows, cols, inv_diag, work[0], work[1])       # w = K_eff^-1 t
+    symv_into(band_m, work[1], work[2])                      # M w
     for q in range(n):
-        Mw, Cw = work[0, q], work[2, q]
+        Mw = work[2, q]
+        Cw = q_mix * Mw + r_mix * work[0, q]                 # C w = q M w + r t
         lv, la = lam_v[q], lam_a[q]
         lam_d[q] = a1 * Mw + b1 * Cw - b1 * lv - a1 * la
         lam_v[q] = a2 * Mw + Cw - lv - a2 * la
@@ -171,17 +183,20 @@ def _bandwidth(A) -> int:
 
 
 class LinearLine:
-    """A linear line (M, C, K) with a moving contact point, Newmark-integrated at step h.
+    """A linear line (M, K, Rayleigh damping) with a moving contact point, Newmark-integrated
+    at step h.
 
     Parameters
     ----------
-    M, C, K : sparse or dense (n, n), symmetric
-        Mass, damping and stiffness of the free DOF (taut droppers included in K).
+    M, K : sparse or dense (n, n), symmetric
+        Mass and stiffness of the free DOF (taut droppers included in K).
     h : float
         Time step [s].
     contact : callable
         ``contact(x) -> (index, N, dN)``: the DOF indices of the contact wire's element at x
         [m] and the Hermite shape values N(x) and slopes dN/dx there (w = N^T d[index]).
+    alpha, beta : float
+        Rayleigh damping C = alpha M + beta K [1/s, s].
     x0, speed : float
         Contact position at t = 0 [m] and speed V [m/s]: x_c(t_k) = x0 + V k h.
     profile : callable, optional
@@ -192,12 +207,14 @@ class LinearLine:
     permutation of the given one, :attr:`perm`), the order of the compiled kernels.
     """
 
-    def __init__(self, M, C, K, h, contact, x0=0.0, speed=0.0, profile=None):
-        M, C, K = (sp.csr_matrix(np.asarray(a) if not sp.issparse(a) else a)
-                   for a in (M, C, K))
+    def __init__(self, M, K, h, contact, alpha=0.0, beta=0.0, x0=0.0, speed=0.0,
+                 profile=None):
+        M, K = (sp.csr_matrix(np.asarray(a) if not sp.issparse(a) else a) for a in (M, K))
         self.n = M.shape[0]
         self.h = float(h)
+        self.alpha, self.beta = float(alpha), float(beta)
         self.alpha1, self.alpha2, self.beta1 = 4.0 / h ** 2, 4.0 / h, 2.0 / h
+        C = (self.alpha * M + self.beta * K).tocsr()
         K_eff = (K + self.beta1 * C + self.alpha1 * M).tocsr()
         perm = reverse_cuthill_mckee(K_eff, symmetric_mode=True).astype(np.int64)
         if _bandwidth(K_eff[perm][:, perm]) >= _bandwidth(K_eff):
@@ -211,9 +228,12 @@ class LinearLine:
         factor = BandedCholesky(lower_band(K_eff, bandwidth))
         self.x0, self.speed = float(x0), float(speed)
         self._contact, self._profile = contact, profile
-        coef = np.array([self.alpha1, self.alpha2, self.beta1, self.speed])
-        self.kernel = (factor.rows, factor.cols, factor.inv_diag,
-                       lower_band(self.M, bandwidth), lower_band(self.C, bandwidth), coef)
+        c_k = 1.0 + self.beta1 * self.beta
+        c_m = self.alpha1 + self.beta1 * self.alpha
+        coef = np.array([self.alpha1, self.alpha2, self.beta1, self.speed,
+                         self.alpha - self.beta * c_m / c_k, self.beta / c_k])
+        self.kernel = (factor.rows, factor.cols, factor.inv_diag, lower_band(self.M, bandwidth),
+                       coef)
         self._work = np.empty((3, self.n))
 
     # -- geometry ----------------------------------------------------------------------
@@ -322,7 +342,6 @@ def linear_line_of(line) -> LinearLine:
     slack.
     """
     M, K = band_to_sparse(line.M).tocsr(), band_to_sparse(line.K).tocsr()
-    C = line.alpha * M + line.beta * K
     structure, u_static = line.structure, line.u_static
 
     def contact(x):
@@ -332,5 +351,5 @@ def linear_line_of(line) -> LinearLine:
         dofs, n, dn = contact(x)
         return float(n @ u_static[dofs]), float(dn @ u_static[dofs])
 
-    return LinearLine(M, C, K, line.dt, contact, x0=line.x0, speed=line.speed,
-                      profile=profile)
+    return LinearLine(M, K, line.dt, contact, alpha=line.alpha, beta=line.beta, x0=line.x0,
+                      speed=line.speed, profile=profile)

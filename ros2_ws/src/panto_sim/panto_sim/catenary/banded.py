@@ -84,56 +84,6 @@ def symv_into(ab, x, out):
             out[j] += a * x[j + k]
 
 
-@_jit
-def _band_row(ab, x, i, b, n):
-    """Row i of a symmetric band matrix in lower form times x."""
-    acc = ab[0, i] * x[i]
-    for k in range(1, b + 1):
-        if i + k < n:
-            acc += ab[k, i] * x[i + k]
-        if i >= k:
-            acc += ab[k, i - k] * x[i - k]
-    return acc
-
-
-@_jit
-def symv_pair_into(ab_a, x, ab_b, y, out):
-    """out = A x + B y for symmetric band matrices of one bandwidth in lower form (one pass,
-    row by row; ``out`` is neither ``x`` nor ``y``)."""
-    b = ab_a.shape[0] - 1
-    n = ab_a.shape[1]
-    for i in range(b, n - b):                  # the interior rows: the whole band
-        acc = ab_a[0, i] * x[i] + ab_b[0, i] * y[i]
-        for k in range(1, b + 1):
-            acc += ab_a[k, i] * x[i + k] + ab_b[k, i] * y[i + k] \
-                + ab_a[k, i - k] * x[i - k] + ab_b[k, i - k] * y[i - k]
-        out[i] = acc
-    for i in range(min(b, n)):                 # the rows the band's ends cut
-        out[i] = _band_row(ab_a, x, i, b, n) + _band_row(ab_b, y, i, b, n)
-    for i in range(max(b, n - b), n):
-        out[i] = _band_row(ab_a, x, i, b, n) + _band_row(ab_b, y, i, b, n)
-
-
-@_jit
-def symv_both_into(ab_a, ab_b, x, out_a, out_b):
-    """out_a = A x and out_b = B x for symmetric band matrices of one bandwidth in lower
-    form (one pass over x)."""
-    b = ab_a.shape[0] - 1
-    n = ab_a.shape[1]
-    for i in range(b, n - b):                  # the interior rows: the whole band
-        acc_a = ab_a[0, i] * x[i]
-        acc_b = ab_b[0, i] * x[i]
-        for k in range(1, b + 1):
-            acc_a += ab_a[k, i] * x[i + k] + ab_a[k, i - k] * x[i - k]
-            acc_b += ab_b[k, i] * x[i + k] + ab_b[k, i - k] * x[i - k]
-        out_a[i] = acc_a
-        out_b[i] = acc_b
-    for i in range(min(b, n)):                 # the rows the band's ends cut
-        out_a[i], out_b[i] = _band_row(ab_a, x, i, b, n), _band_row(ab_b, x, i, b, n)
-    for i in range(max(b, n - b), n):
-        out_a[i], out_b[i] = _band_row(ab_a, x, i, b, n), _band_row(ab_b, x, i, b, n)
-
-
 def lower_band(A, bandwidth: int) -> np.ndarray:
     """The lower band form (bandwidth + 1, n) of a symmetric sparse or dense matrix whose
     entries all lie within ``bandwidth`` of the diagonal."""
