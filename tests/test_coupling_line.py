@@ -148,8 +148,8 @@ def test_the_next_prediction_map_equals_the_prediction_after_the_step(short_line
     for force in forces:
         before = feed.current
         slack = feed.line.slack.copy()
-        _, after, _ = feed.advance(force)
-        _, reference, _ = plain.advance(force)
+        _, after = feed.advance(force)
+        _, reference = plain.advance(force)
         assert np.array_equal(after.vector, reference.vector)
         if np.array_equal(slack, feed.line.slack):
             formed = before.next_offset + force * before.next_slope
@@ -307,7 +307,7 @@ def test_the_realtime_node_set_forms_predictions_from_the_catenarys_maps(short_l
     checked = 0
     for k in range(1, steps + 1):
         slack = feed.line.slack.copy()
-        _, replayed, _ = feed.advance(F[k])
+        _, replayed = feed.advance(F[k])
         assert np.array_equal(replayed.vector, own[k]), k
         if k - 1 in maps and np.array_equal(slack, feed.line.slack):
             offset, slope = maps[k - 1]

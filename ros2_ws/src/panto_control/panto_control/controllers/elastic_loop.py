@@ -86,7 +86,7 @@ def run_elastic_closed_loop(plant, controller, line, *, duration: float,
                 command = value
         held[k] = command
         result = step(z, command, p.vector, force, k, p1=actuator.step(uplift_command))
-        sample, p, _ = feed.advance(result.force)
+        sample, p = feed.advance(result.force)
         if support_sink is not None:
             support_sink(sample.step, sample.s3, sample.sd3)
         z, force, contact[k + 1] = result.z, result.force, result.contact

@@ -9,7 +9,8 @@ first; then, on each F_k (k >= 1, from ``/contact_force``), the line advances k-
   step: committed s, s_dot at t_{k-1}, the Hermite mid-step values, the end values), for
   ``/catenary/support``;
 * the prediction of step k (``/catenary/contact``);
-* every ``shape_every`` steps the wires around the contact point (``/catenary/shape``);
+* every ``shape_every`` steps the wires around the contact point (``/catenary/shape``),
+  formed on request (:meth:`LineFeed.shape`, after the prediction is out);
 * with ``pipelined`` (realtime runs), the prediction of step k+1 as an affine map of
   F_{k+1}: p_{k+1} = offset + F_{k+1} slope (the six values of the prediction; exact while
   the dropper set does not change within the step k -> k+1). The simulator forms p_{k+1}
@@ -155,7 +156,8 @@ class LineFeed:
             self._add_next_map(self.current)
 
     def advance(self, force: float):
-        """F_{k+1}: (support sample of step k, prediction of step k+1, shape or None)."""
+        """F_{k+1}: (support sample of step k, prediction of step k+1); the wires' shape of
+        step k+1 is :meth:`shape` when :meth:`shape_due`."""
         previous, dt = self.current, self.line.dt
         s3, sd3 = np.empty(3), np.empty(3)
         hermite_stages(previous.vector, float(force), dt, s3, sd3)
@@ -164,9 +166,9 @@ class LineFeed:
         self.line.advance(float(force))
         self.force = float(force)
         self.current = self._predict()
-        return support, self.current, self.shape() if self._shape_due() else None
+        return support, self.current
 
-    def _shape_due(self) -> bool:
+    def shape_due(self) -> bool:
         return self.shape_every > 0 and self.line.k % self.shape_every == 0
 
     def shape(self) -> Shape:
@@ -236,7 +238,7 @@ def run_coupled(params, line, u=None, steps: int | None = None,
         if k == steps:
             break
         result = step(z, u[k], p.vector, force, k)
-        _, p, _ = feed.advance(result.force)
+        _, p = feed.advance(result.force)
         z, force, contact[k + 1], iterations[k] = (result.z, result.force, result.contact,
                                                    result.iterations)
         if progress is not None:

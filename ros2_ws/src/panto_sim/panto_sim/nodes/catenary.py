@@ -43,6 +43,7 @@ from panto_sim.hil.settings import CATENARY_SETTING, PEER_PRIORITY, NodeParamete
 from panto_sim.hil.steps import TickFollower, stamp_ns, stamp_of_step, step_of_stamp
 from panto_sim.model.params import PantographParameters
 from panto_sim.model.reference import support_motion
+from panto_sim.ros.fields import float64_sequence
 from panto_sim.ros.node_main import apply_realtime_priority, run_node
 from panto_sim.ros.parameters import declare_node_parameters
 from panto_sim.ros.qos import CLOCK_TICK_QOS, LATCHED_QOS, STREAM_QOS, TOPIC_QOS
@@ -198,14 +199,14 @@ class CatenaryNode(Node):
                                     f'{feed.step}: forces of steps {feed.step + 1}-{k - 1} '
                                     f'were lost; the line waits for them')
             return
-        support, _, shape = feed.advance(msg.force)
+        support, _ = feed.advance(msg.force)
         self._ticks = 0
         self._publish_prediction()                # first: the simulator waits for it
         self.pub.publish(self._support_message(support.step, support.s3, support.sd3,
                                                support.s_ddot, self._state_msg))
         self.follower.published += 1
-        if shape is not None:
-            self._publish_shape(shape)
+        if feed.shape_due():                      # formed after the prediction is out
+            self._publish_shape(feed.shape())
 
     def _publish_prediction(self):
         p = self.feed.current
@@ -215,7 +216,7 @@ class CatenaryNode(Node):
         (msg.s, msg.s_dot, msg.s_free, msg.s_dot_free, msg.compliance,
          msg.compliance_rate) = p.vector.tolist()
         msg.step_dt, msg.contact_force = self.dt, p.contact_force
-        msg.steady_arm_uplift = p.steady_arm_uplift.tolist()
+        msg.steady_arm_uplift = float64_sequence(p.steady_arm_uplift)
         self.pub_contact.publish(msg)
         self._sent = p.step
 
@@ -233,8 +234,8 @@ class CatenaryNode(Node):
     def _publish_shape(self, shape):
         msg = stamp(CatenaryShape(), shape.step, self.dt)
         msg.x_contact = shape.x_contact
-        msg.x, msg.contact_wire = shape.x.tolist(), shape.contact_wire.tolist()
-        msg.messenger_wire = shape.messenger_wire.tolist()
+        msg.x, msg.contact_wire = float64_sequence(shape.x), float64_sequence(shape.contact_wire)
+        msg.messenger_wire = float64_sequence(shape.messenger_wire)
         self.pub_shape.publish(msg)
 
 
