@@ -314,3 +314,24 @@ def test_the_realtime_node_set_forms_predictions_from_the_catenarys_maps(short_l
             assert np.all(np.abs(offset + F[k] * slope - own[k]) <= 1e-9 * scale), k
             checked += 1
     assert checked >= 250
+
+
+def test_array_backed_float64_fields_serialize_like_lists():
+    """The catenary node fills float64[] fields from numpy as array.array: the message reads
+    back with the values, as one filled from lists does."""
+    from rclpy.serialization import deserialize_message, serialize_message
+
+    from panto_msgs.msg import CatenaryShape
+    from panto_sim.ros.fields import float64_sequence
+
+    values = np.random.default_rng(5).standard_normal((3, 661))
+    values[0, 0] = np.inf
+    by_array, by_list = CatenaryShape(), CatenaryShape()
+    for name, row in zip(('x', 'contact_wire', 'messenger_wire'), values):
+        setattr(by_array, name, float64_sequence(row))
+        setattr(by_list, name, row.tolist())
+    for message in (by_array, by_list):   # (the CDR padding bytes are not defined)
+        back = deserialize_message(serialize_message(message), CatenaryShape)
+        for name, row in zip(('x', 'contact_wire', 'messenger_wire'), values):
+            assert np.array_equal(np.array(getattr(back, name)), row), name
+    assert float64_sequence(np.arange(3, dtype=np.int64)).tolist() == [0.0, 1.0, 2.0]
