@@ -48,9 +48,10 @@ from panto_sim.catenary.kernels import local_solve
 
 _jit = numba.njit(cache=True, fastmath=False, nogil=True)
 
-
 #: Position of the step coefficients (a1, a2, b1, V, q, r) in :attr:`LinearLine.kernel`.
 KERNEL_COEF = 4
+
+
 @_jit
 def local_band_solve(rows, cols, inv_diag, idx, weights, out):
     """out = K_eff^-1 e for e = sum weights e_idx (zero weights: padding), zero where the
