@@ -471,9 +471,10 @@ def test_a_worker_killed_mid_case_costs_a_rerun_of_that_case_only(tmp_path, spaw
     assert '6 cases run now, 0 already finished' in stdout
     assert_same_table(out, serial)                   # the killed case ran again, same bits
     records = journal_records(out)
-    assert len(records) == 6
-    by_killed = [r for r in records if r['worker'].endswith(f':{killed}')]
-    assert len(by_killed) <= len([r for r in before if r['worker'].endswith(f':{killed}')])
+    # every case once, and finished: the killed one by the task's retry on another worker
+    # (a case the killed worker had returned just before the signal is journaled with it)
+    assert len(records) == 6 and len({r['case_id'] for r in records}) == 6
+    assert all(r['status'] == 'ok' and not r['error'] for r in records), records
 
 
 # ------------------------------------------------------------------------ the PID node
