@@ -10,7 +10,12 @@ import pytest
 import scipy.linalg
 import scipy.sparse.linalg
 
-from panto_sim.catenary.banded import BandedCholesky, band_to_sparse, symv
+from panto_sim.catenary.banded import (
+    BandedCholesky,
+    band_to_sparse,
+    lower_band,
+    symv,
+)
 from panto_sim.catenary.description import (
     CatenaryDescription,
     CatenaryError,
@@ -306,6 +311,15 @@ def test_banded_cholesky_matches_lapack(reference):
     assert np.abs(BandedCholesky(line.A).solve(rhs) - expected).max() \
         < 1e-12 * np.abs(expected).max()
     assert np.allclose(symv(line.M, rhs), band_to_sparse(line.M) @ rhs, rtol=0, atol=1e-12)
+
+
+def test_lower_band_form_round_trips_and_refuses_entries_beyond_the_band():
+    rng = np.random.default_rng(3)
+    A = rng.standard_normal((12, 12))
+    A = np.triu(np.tril(A + A.T, 4), -4)
+    assert np.array_equal(band_to_sparse(lower_band(A, 4)).toarray(), A)
+    with pytest.raises(ValueError, match='beyond the bandwidth'):
+        lower_band(np.ones((3, 3)), 1)
 
 
 def test_moving_load_starts_at_rest_and_lifts_the_wire(reference):

@@ -5,12 +5,21 @@ For a fixed set of taut droppers the line is linear about its static state:
     M a + C v + K d = e(x_c) F,       e(x) the Hermite load vector of the contact wire at x,
 
 integrated by the implicit Newmark average-acceleration rule at the step h (the simulator's
-scheme, issue model of :mod:`panto_sim.catenary`), with K_eff = K + (2/h) C + (4/h^2) M
+scheme, :mod:`panto_sim.catenary`), with K_eff = K + (2/h) C + (4/h^2) M
 factorized once (banded Cholesky after a reverse Cuthill-McKee ordering):
 
     d_free = K_eff^-1 [M (4/h^2 d + 4/h v + a) + C (2/h d + v)],   g = K_eff^-1 e(x_{k+1})
     d_{k+1} = d_free + g F_{k+1},  v_{k+1} = 2/h (d_{k+1} - d_k) - v_k,
     a_{k+1} = 4/h^2 (d_{k+1} - d_k) - 4/h v_k - a_k.
+
+The damping is Rayleigh's, C = alpha M + beta K, so with K_eff = c_k K + c_m M
+(c_k = 1 + 2 beta/h, c_m = 4/h^2 + 2 alpha/h) the step needs one product with M:
+
+    K_eff^-1 [M x1 + C x2] = K_eff^-1 M (x1 + q x2) + r x2,   q = alpha - beta c_m / c_k,
+    r = beta / c_k,
+
+and the transposed step C w = q M w + r K_eff w (the simulator's kernels use the same
+identity, :func:`panto_sim.catenary.kernels.prepare_step`).
 
 The contact point: s = s_0(x) + e(x)^T d (s_0 the static profile), s_dot = e^T v + V (s_0'
 + e'^T d) (the convective term at speed V). :meth:`LinearLine.prediction` gives the affine
@@ -25,100 +34,32 @@ from dataclasses import dataclass
 
 import numba
 import numpy as np
-import scipy.linalg
 import scipy.sparse as sp
 from scipy.sparse.csgraph import reverse_cuthill_mckee
 
-from panto_sim.catenary.banded import band_to_sparse
+from panto_sim.catenary.banded import (
+    BandedCholesky,
+    band_to_sparse,
+    lower_band,
+    solve_into,
+    symv_into,
+)
+from panto_sim.catenary.kernels import local_solve
 
 _jit = numba.njit(cache=True, fastmath=False, nogil=True)
 
-
-@_jit
-def band_solve(Ut, rhs, out):
-    """x = (U^T U)^-1 rhs into ``out``; U upper banded, stored by rows of its transpose:
-    Ut[j, b + i - j] = U[i, j] (j - b <= i <= j), so each column's band is contiguous."""
-    n, b = Ut.shape[0], Ut.shape[1] - 1
-    for j in range(n):                                    # U^T y = rhs
-        acc = rhs[j]
-        for i in range(max(0, j - b), j):
-            acc -= Ut[j, b + i - j] * out[i]
-        out[j] = acc / Ut[j, b]
-    for i in range(n - 1, -1, -1):                        # U x = y
-        acc = out[i]
-        for j in range(i + 1, min(n, i + b + 1)):
-            acc -= Ut[j, b + i - j] * out[j]
-        out[i] = acc / Ut[i, b]
-
-
-#: Relative size below which :func:`local_band_solve` treats its solution as zero.
-LOCAL_TOLERANCE = 1e-20
+#: Position of the step coefficients (a1, a2, b1, V, q, r) in :attr:`LinearLine.kernel`.
+KERNEL_COEF = 4
 
 
 @_jit
-def local_band_solve(Ut, idx, weights, out):
-    """out = (U^T U)^-1 e for e = sum weights e_idx, computed only where it is not ~0.
-
-    K_eff is dominated by 4/h^2 M, so its inverse applied to a point load decays by orders
-    of magnitude per element: both sweeps stop once b rows in a row are below
-    LOCAL_TOLERANCE times the peak (the rest is zero in this solution). ``out`` is zeroed.
-    """
-    n, b = Ut.shape[0], Ut.shape[1] - 1
-    for i in range(n):
-        out[i] = 0.0
-    first, last = n, -1
-    for m in range(idx.shape[0]):
-        if weights[m] != 0.0:
-            out[idx[m]] += weights[m]
-            first = min(first, idx[m])
-            last = max(last, idx[m])
-    if last < 0:
-        return
-    peak, quiet, end = 0.0, 0, n
-    for j in range(first, n):                             # U^T y = e from the first load
-        acc = out[j]
-        for i in range(max(first, j - b), j):
-            acc -= Ut[j, b + i - j] * out[i]
-        acc /= Ut[j, b]
-        out[j] = acc
-        peak = max(peak, abs(acc))
-        if j > last and abs(acc) <= LOCAL_TOLERANCE * peak:
-            quiet += 1
-            if quiet >= b:
-                end = j + 1
-                break
-        else:
-            quiet = 0
-    if end < n:
-        for j in range(end - b, end):
-            out[j] = 0.0
-        end -= b
-    peak, quiet = 0.0, 0
-    for i in range(end - 1, -1, -1):                      # U x = y down from there
-        acc = out[i]
-        for j in range(i + 1, min(end, i + b + 1)):
-            acc -= Ut[j, b + i - j] * out[j]
-        acc /= Ut[i, b]
-        out[i] = acc
-        peak = max(peak, abs(acc))
-        if i < first and abs(acc) <= LOCAL_TOLERANCE * peak:
-            quiet += 1
-            if quiet >= b:
-                for q in range(i, i + b):
-                    out[q] = 0.0
-                break
-        else:
-            quiet = 0
-
-
-@_jit
-def csr_matvec(indptr, indices, data, x, out):
-    """out = A x for A in CSR arrays."""
-    for i in range(indptr.shape[0] - 1):
-        acc = 0.0
-        for p in range(indptr[i], indptr[i + 1]):
-            acc += data[p] * x[indices[p]]
-        out[i] = acc
+def local_band_solve(rows, cols, inv_diag, idx, weights, out):
+    """out = K_eff^-1 e for e = sum weights e_idx (zero weights: padding), zero where the
+    solution is ~0 (:func:`panto_sim.catenary.kernels.local_solve`: K_eff is dominated by
+    4/h^2 M, so its inverse applied to a point load decays by orders of magnitude per
+    element)."""
+    out[:] = 0.0
+    local_solve(rows, cols, inv_diag, idx, weights, out, np.zeros(2, dtype=np.int64))
 
 
 @_jit
@@ -134,22 +75,22 @@ def line_predict(L, i0, N0, dN0, p0, i1, N1, dN1, p1, d, v, a, work, d_free, g, 
     """The prediction of one step (permuted DOF): y (4,) = (s_k, s_dot_k, s_free,
     s_dot_free), d_free and g = K_eff^-1 e(x_{k+1}); returns (c_s, c_s_dot).
 
-    ``L`` = (U, M indptr, indices, data, C indptr, indices, data, (a1, a2, b1, V));
-    i/N/dN: the contact wire's DOF, shape values and slopes at x_k (0) and x_{k+1} (1);
-    p0/p1: the static profile (s_0, s_0') there; ``work`` (3, n) scratch.
+    ``L`` = (K_eff's factor rows, cols, inv_diag; M in lower band form; (a1, a2, b1, V, q,
+    r)); i/N/dN: the contact wire's DOF, shape values and slopes at x_k (0) and x_{k+1}
+    (1); p0/p1: the static profile (s_0, s_0') there; ``work`` (3, n) scratch.
     """
-    U, Mi, Mj, Mv, Ci, Cj, Cv, coef = L
-    a1, a2, b1, V = coef[0], coef[1], coef[2], coef[3]
+    rows, cols, inv_diag, band_m, coef = L
+    a1, a2, b1, V, q_mix, r_mix = coef[0], coef[1], coef[2], coef[3], coef[4], coef[5]
     n = d.shape[0]
     for q in range(n):
-        work[0, q] = a1 * d[q] + a2 * v[q] + a[q]
-        work[1, q] = b1 * d[q] + v[q]
-    csr_matvec(Mi, Mj, Mv, work[0], work[2])
-    csr_matvec(Ci, Cj, Cv, work[1], work[0])
+        x2 = b1 * d[q] + v[q]
+        work[0, q] = a1 * d[q] + a2 * v[q] + a[q] + q_mix * x2
+        work[1, q] = r_mix * x2
+    symv_into(band_m, work[0], work[2])
+    solve_into(rows, cols, inv_diag, work[2], d_free)
     for q in range(n):
-        work[2, q] += work[0, q]
-    band_solve(U, work[2], d_free)
-    local_band_solve(U, i1, N1, g)
+        d_free[q] += work[1, q]
+    local_band_solve(rows, cols, inv_diag, i1, N1, g)
     y[0] = p0[0] + _dot4(i0, N0, d)
     y[1] = _dot4(i0, N0, v) + V * (p0[1] + _dot4(i0, dN0, d))
     y[2] = p1[0] + _dot4(i1, N1, d_free)
@@ -165,7 +106,7 @@ def line_predict(L, i0, N0, dN0, p0, i1, N1, dN1, p1, d, v, a, work, d_free, g, 
 @_jit
 def line_advance(L, d, v, a, d_free, g, force):
     """The state at k+1 in place with F_{k+1} = ``force`` on the wire."""
-    coef = L[7]
+    coef = L[KERNEL_COEF]
     a1, a2, b1 = coef[0], coef[1], coef[2]
     for q in range(d.shape[0]):
         d1 = d_free[q] + g[q] * force
@@ -178,7 +119,7 @@ def line_advance(L, d, v, a, d_free, g, force):
 @_jit
 def line_force_adjoint(L, lam_d, lam_v, lam_a, g):
     """dJ/dF_{k+1} through the line: (lam_d + 2/h lam_v + 4/h^2 lam_a)^T g."""
-    coef = L[7]
+    coef = L[KERNEL_COEF]
     acc = 0.0
     for q in range(g.shape[0]):
         acc += (lam_d[q] + coef[2] * lam_v[q] + coef[0] * lam_a[q]) * g[q]
@@ -191,18 +132,18 @@ def line_transpose(L, i0, N0, dN0, i1, N1, dN1, lam_d, lam_v, lam_a, lam_y, work
 
     One K_eff solve (K_eff, M, C symmetric: the transposed factorization is the same).
     """
-    U, Mi, Mj, Mv, Ci, Cj, Cv, coef = L
-    a1, a2, b1, V = coef[0], coef[1], coef[2], coef[3]
+    rows, cols, inv_diag, band_m, coef = L
+    a1, a2, b1, V, q_mix, r_mix = coef[0], coef[1], coef[2], coef[3], coef[4], coef[5]
     n = lam_d.shape[0]
     for q in range(n):
         work[0, q] = lam_d[q] + b1 * lam_v[q] + a1 * lam_a[q]
     for q in range(i1.shape[0]):
         work[0, i1[q]] += (lam_y[2] + b1 * lam_y[3]) * N1[q] + V * lam_y[3] * dN1[q]
-    band_solve(U, work[0], work[1])
-    csr_matvec(Mi, Mj, Mv, work[1], work[0])
-    csr_matvec(Ci, Cj, Cv, work[1], work[2])
+    solve_into(rows, cols, inv_diag, work[0], work[1])       # w = K_eff^-1 t
+    symv_into(band_m, work[1], work[2])                      # M w
     for q in range(n):
-        Mw, Cw = work[0, q], work[2, q]
+        Mw = work[2, q]
+        Cw = q_mix * Mw + r_mix * work[0, q]                 # C w = q M w + r t
         lv, la = lam_v[q], lam_a[q]
         lam_d[q] = a1 * Mw + b1 * Cw - b1 * lv - a1 * la
         lam_v[q] = a2 * Mw + Cw - lv - a2 * la
@@ -218,7 +159,7 @@ def line_transpose(L, i0, N0, dN0, i1, N1, dN1, lam_d, lam_v, lam_a, lam_y, work
 @_jit
 def line_load(L, i1, N1, g):
     """g = K_eff^-1 e(x) for the contact vector (i1, N1)."""
-    local_band_solve(L[0], i1, N1, g)
+    local_band_solve(L[0], L[1], L[2], i1, N1, g)
 
 
 @dataclass
@@ -243,17 +184,20 @@ def _bandwidth(A) -> int:
 
 
 class LinearLine:
-    """A linear line (M, C, K) with a moving contact point, Newmark-integrated at step h.
+    """A linear line (M, K, Rayleigh damping) with a moving contact point, Newmark-integrated
+    at step h.
 
     Parameters
     ----------
-    M, C, K : sparse or dense (n, n), symmetric
-        Mass, damping and stiffness of the free DOF (taut droppers included in K).
+    M, K : sparse or dense (n, n), symmetric
+        Mass and stiffness of the free DOF (taut droppers included in K).
     h : float
         Time step [s].
     contact : callable
         ``contact(x) -> (index, N, dN)``: the DOF indices of the contact wire's element at x
         [m] and the Hermite shape values N(x) and slopes dN/dx there (w = N^T d[index]).
+    alpha, beta : float
+        Rayleigh damping C = alpha M + beta K [1/s, s].
     x0, speed : float
         Contact position at t = 0 [m] and speed V [m/s]: x_c(t_k) = x0 + V k h.
     profile : callable, optional
@@ -264,12 +208,14 @@ class LinearLine:
     permutation of the given one, :attr:`perm`), the order of the compiled kernels.
     """
 
-    def __init__(self, M, C, K, h, contact, x0=0.0, speed=0.0, profile=None):
-        M, C, K = (sp.csr_matrix(np.asarray(a) if not sp.issparse(a) else a)
-                   for a in (M, C, K))
+    def __init__(self, M, K, h, contact, alpha=0.0, beta=0.0, x0=0.0, speed=0.0,
+                 profile=None):
+        M, K = (sp.csr_matrix(np.asarray(a) if not sp.issparse(a) else a) for a in (M, K))
         self.n = M.shape[0]
         self.h = float(h)
+        self.alpha, self.beta = float(alpha), float(beta)
         self.alpha1, self.alpha2, self.beta1 = 4.0 / h ** 2, 4.0 / h, 2.0 / h
+        C = (self.alpha * M + self.beta * K).tocsr()
         K_eff = (K + self.beta1 * C + self.alpha1 * M).tocsr()
         perm = reverse_cuthill_mckee(K_eff, symmetric_mode=True).astype(np.int64)
         if _bandwidth(K_eff[perm][:, perm]) >= _bandwidth(K_eff):
@@ -277,21 +223,18 @@ class LinearLine:
         self.perm = perm
         self.inv_perm = np.empty_like(perm)
         self.inv_perm[perm] = np.arange(self.n)
-        Kp = K_eff[perm][:, perm].tocoo()
-        bandwidth = _bandwidth(Kp)
-        ab = np.zeros((bandwidth + 1, self.n))
-        upper = Kp.row <= Kp.col
-        ab[bandwidth + Kp.row[upper] - Kp.col[upper], Kp.col[upper]] = Kp.data[upper]
-        U = scipy.linalg.cholesky_banded(ab, lower=False)
-        self.bandwidth = bandwidth
         self.M, self.C, self.K = (A[perm][:, perm].tocsr() for A in (M, C, K))
+        K_eff = K_eff[perm][:, perm]
+        self.bandwidth = bandwidth = _bandwidth(K_eff)
+        factor = BandedCholesky(lower_band(K_eff, bandwidth))
         self.x0, self.speed = float(x0), float(speed)
         self._contact, self._profile = contact, profile
-        coef = np.array([self.alpha1, self.alpha2, self.beta1, self.speed])
-        self.kernel = (np.ascontiguousarray(U.T),
-                       self.M.indptr.astype(np.int64), self.M.indices.astype(np.int64),
-                       self.M.data.copy(), self.C.indptr.astype(np.int64),
-                       self.C.indices.astype(np.int64), self.C.data.copy(), coef)
+        c_k = 1.0 + self.beta1 * self.beta
+        c_m = self.alpha1 + self.beta1 * self.alpha
+        coef = np.array([self.alpha1, self.alpha2, self.beta1, self.speed,
+                         self.alpha - self.beta * c_m / c_k, self.beta / c_k])
+        self.kernel = (factor.rows, factor.cols, factor.inv_diag, lower_band(self.M, bandwidth),
+                       coef)
         self._work = np.empty((3, self.n))
 
     # -- geometry ----------------------------------------------------------------------
@@ -332,7 +275,7 @@ class LinearLine:
     def solve(self, b) -> np.ndarray:
         """K_eff^-1 b (K_eff symmetric: also the transposed solve)."""
         out = np.empty(self.n)
-        band_solve(self.kernel[0], np.ascontiguousarray(b, dtype=float), out)
+        solve_into(*self.kernel[:3], np.ascontiguousarray(b, dtype=float), out)
         return out
 
     def contact_point(self, state: LineState, x):
@@ -400,7 +343,6 @@ def linear_line_of(line) -> LinearLine:
     slack.
     """
     M, K = band_to_sparse(line.M).tocsr(), band_to_sparse(line.K).tocsr()
-    C = line.alpha * M + line.beta * K
     structure, u_static = line.structure, line.u_static
 
     def contact(x):
@@ -410,5 +352,5 @@ def linear_line_of(line) -> LinearLine:
         dofs, n, dn = contact(x)
         return float(n @ u_static[dofs]), float(dn @ u_static[dofs])
 
-    return LinearLine(M, C, K, line.dt, contact, x0=line.x0, speed=line.speed,
-                      profile=profile)
+    return LinearLine(M, K, line.dt, contact, alpha=line.alpha, beta=line.beta, x0=line.x0,
+                      speed=line.speed, profile=profile)

@@ -84,6 +84,20 @@ def symv_into(ab, x, out):
             out[j] += a * x[j + k]
 
 
+def lower_band(A, bandwidth: int) -> np.ndarray:
+    """The lower band form (bandwidth + 1, n) of a symmetric sparse or dense matrix whose
+    entries all lie within ``bandwidth`` of the diagonal."""
+    import scipy.sparse as sp
+
+    A = sp.coo_matrix(A)
+    lower = A.row >= A.col
+    if np.any(np.abs(A.row - A.col) > bandwidth):
+        raise ValueError(f'matrix entries beyond the bandwidth {bandwidth}')
+    ab = np.zeros((bandwidth + 1, A.shape[0]))
+    np.add.at(ab, (A.row[lower] - A.col[lower], A.col[lower]), A.data[lower])
+    return ab
+
+
 class BandedCholesky:
     """The Cholesky factor of a symmetric positive definite band matrix (lower form)."""
 
