@@ -152,7 +152,9 @@ def test_resimulate_uses_the_applied_command(spawn, tmp_path):
     rec, log = recorder(spawn, tmp_path, output, controller='external')
     listener = Listener({'/contact_force': ContactForce}, on_message={'/contact_force': answer},
                         publishers={'/pantograph/command': ActuatorCommand})
-    try:
+    try:        # the recorder has matched the controller's commands before the run starts
+        assert listener.wait_for(lambda: listener.publishers['/pantograph/command']
+                                 .get_subscription_count() >= 1, 60)
         simulator, _, logs = start_run(spawn, tmp_path, 0.02, 1.0, controller='external',
                                        command_timeout=0.2, u_max=500.0)
         simulator_log = finish(simulator, logs)
