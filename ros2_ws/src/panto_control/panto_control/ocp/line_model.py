@@ -218,15 +218,16 @@ class LinearLine:
         C = (self.alpha * M + self.beta * K).tocsr()
         K_eff = (K + self.beta1 * C + self.alpha1 * M).tocsr()
         perm = reverse_cuthill_mckee(K_eff, symmetric_mode=True).astype(np.int64)
-        if _bandwidth(K_eff[perm][:, perm]) >= _bandwidth(K_eff):
-            perm = np.arange(self.n, dtype=np.int64)            # already banded
+        K_perm, original = K_eff[perm][:, perm], _bandwidth(K_eff)
+        bandwidth = _bandwidth(K_perm)
+        if bandwidth >= original:                              # already banded: keep it
+            perm, K_perm, bandwidth = np.arange(self.n, dtype=np.int64), K_eff, original
         self.perm = perm
         self.inv_perm = np.empty_like(perm)
         self.inv_perm[perm] = np.arange(self.n)
         self.M, self.C, self.K = (A[perm][:, perm].tocsr() for A in (M, C, K))
-        K_eff = K_eff[perm][:, perm]
-        self.bandwidth = bandwidth = _bandwidth(K_eff)
-        factor = BandedCholesky(lower_band(K_eff, bandwidth))
+        self.bandwidth = bandwidth
+        factor = BandedCholesky(lower_band(K_perm, bandwidth))
         self.x0, self.speed = float(x0), float(speed)
         self._contact, self._profile = contact, profile
         c_k = 1.0 + self.beta1 * self.beta
