@@ -18,6 +18,7 @@ the model fills in and the number of such values is counted in ``filled``. ROS-f
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 
 from panto_sim.model.integrator import stage_times
@@ -27,6 +28,52 @@ from panto_sim.model.reference import support_motion
 _GRID_TOL = 1e-9
 #: Plant steps kept in the ring buffer of samples (past and preview together).
 CAPACITY = 8192
+
+_jit = numba.njit(cache=True, fastmath=False, nogil=True)
+
+
+@_jit
+def _knot(store_s, store_sd, store_step, j):
+    """(s, s_dot, available) at the half-step time j dt/2: the stage sample of step k = j // 2
+    (its t_k or t_k + dt/2 value), or at an even j the end value of step k - 1."""
+    k, odd = j // 2, j % 2
+    slot = k % CAPACITY
+    if store_step[slot] == k:
+        return store_s[slot, odd], store_sd[slot, odd], True
+    prev = (k - 1) % CAPACITY
+    if odd == 0 and store_step[prev] == k - 1:
+        return store_s[prev, 2], store_sd[prev, 2], True
+    return store_s[slot, odd], store_sd[slot, odd], False
+
+
+@_jit
+def _hermite_values(store_s, store_sd, store_step, times, half, tol, out_s, out_sd, missing):
+    """s, s_dot at ``times`` from the knots (cubic Hermite between two; a knot's own numbers
+    on it); ``missing`` where a knot is absent. Returns the number missing."""
+    count = 0
+    for i in range(times.shape[0]):
+        pos = times[i] / half
+        eps = tol * max(1.0, abs(pos))
+        j = np.int64(np.floor(pos + eps))
+        frac = pos - j
+        on_knot = abs(frac) <= eps
+        if on_knot:
+            frac = 0.0
+        s0, v0, ok0 = _knot(store_s, store_sd, store_step, j)
+        s1, v1, ok1 = _knot(store_s, store_sd, store_step, j + 1)
+        if on_knot:
+            out_s[i], out_sd[i] = s0, v0
+        else:
+            f2 = frac * frac
+            f3 = f2 * frac
+            out_s[i] = (2 * f3 - 3 * f2 + 1) * s0 + (f3 - 2 * f2 + frac) * half * v0 \
+                + (-2 * f3 + 3 * f2) * s1 + (f3 - f2) * half * v1
+            out_sd[i] = ((6 * f2 - 6 * frac) * s0 + (-6 * f2 + 6 * frac) * s1) / half \
+                + (3 * f2 - 4 * frac + 1) * v0 + (3 * f2 - 2 * frac) * v1
+        missing[i] = not (ok0 and (ok1 or on_knot))
+        if missing[i]:
+            count += 1
+    return count
 
 
 class SupportPredictor:
@@ -102,36 +149,11 @@ class SupportPredictor:
         if self.mode == 'model':
             s, sd, _ = support_motion(self.params, times)
             return np.array(s, dtype=float), np.array(sd, dtype=float)
-        half = 0.5 * self.dt
-        pos = times / half
-        j = np.floor(pos + _GRID_TOL * np.maximum(1.0, np.abs(pos))).astype(np.int64)
-        frac = pos - j
-        on_knot = np.abs(frac) <= _GRID_TOL * np.maximum(1.0, np.abs(pos))
-        frac[on_knot] = 0.0
-        s0, v0, ok0 = self._knots(j)
-        s1, v1, ok1 = self._knots(j + 1)
-        f2, f3 = frac * frac, frac * frac * frac
-        s = (2 * f3 - 3 * f2 + 1) * s0 + (f3 - 2 * f2 + frac) * half * v0 \
-            + (-2 * f3 + 3 * f2) * s1 + (f3 - f2) * half * v1
-        sd = ((6 * f2 - 6 * frac) * s0 + (-6 * f2 + 6 * frac) * s1) / half \
-            + (3 * f2 - 4 * frac + 1) * v0 + (3 * f2 - 2 * frac) * v1
-        s = np.where(on_knot, s0, s)
-        sd = np.where(on_knot, v0, sd)
-        missing = ~(ok0 & (ok1 | on_knot))
-        if missing.any():
+        s, sd = np.empty(times.shape[0]), np.empty(times.shape[0])
+        missing = np.empty(times.shape[0], dtype=np.bool_)
+        if _hermite_values(self._s, self._sd, self._step, times, 0.5 * self.dt, _GRID_TOL, s,
+                           sd, missing):
             self.filled += int(missing.sum())
             s_model, sd_model, _ = support_motion(self.params, times[missing])
             s[missing], sd[missing] = s_model, sd_model
         return s, sd
-
-    def _knots(self, j):
-        """(s, s_dot, available) at the half-step times j dt/2 (arrays of j's shape)."""
-        k, odd = np.divmod(j, 2)
-        slot = k % CAPACITY
-        here = self._step[slot] == k
-        prev = (k - 1) % CAPACITY
-        end = ~here & ~odd.astype(bool) & (self._step[prev] == k - 1)  # end of step k-1
-        column = np.where(odd == 1, 1, 0)
-        s = np.where(end, self._s[prev, 2], self._s[slot, column])
-        sd = np.where(end, self._sd[prev, 2], self._sd[slot, column])
-        return s, sd, here | end
