@@ -146,6 +146,37 @@ def _convolve(h_s, h_v, dF, first, count, out_s, out_v):
         out_v[i] = acc_v
 
 
+@_jit
+def _preview_stages(s_ref, sd_ref, first, dt, ds, dv, correct, s_meas, sd_meas, bias_tau,
+                    rate_tau, s3, sd3):
+    """The preview's stage samples (s3, sd3) of the steps first .. first + count - 1 from
+    the reference run and its corrections ds, dv at t_first .. t_{first+count}; with
+    ``correct``, the measured error at t_first carried ahead (decay bias_tau, the rate's
+    rate_tau; the module docstring). ds and dv are updated in place."""
+    count = s3.shape[0]
+    if correct:
+        error = s_meas - (s_ref[first, 0] + ds[0])
+        for i in range(count + 1):
+            if math.isfinite(bias_tau):
+                decay = math.exp(-(dt * i) / bias_tau)
+                ds[i] += error * decay
+                dv[i] -= error / bias_tau * decay
+            else:
+                ds[i] += error
+        if rate_tau > 0.0:
+            rate = sd_meas - (sd_ref[first, 0] + dv[0])
+            for i in range(count + 1):
+                decay = math.exp(-(dt * i) / rate_tau)
+                ds[i] += rate * rate_tau * (1.0 - decay)
+                dv[i] += rate * decay
+    for i in range(count):
+        j = first + i
+        s3[i, 0], sd3[i, 0] = s_ref[j, 0] + ds[i], sd_ref[j, 0] + dv[i]
+        s3[i, 2], sd3[i, 2] = s_ref[j, 2] + ds[i + 1], sd_ref[j, 2] + dv[i + 1]
+        s3[i, 1] = s_ref[j, 1] + 0.5 * (ds[i] + ds[i + 1]) + 0.125 * dt * (dv[i] - dv[i + 1])
+        sd3[i, 1] = sd_ref[j, 1] + 1.5 * (ds[i + 1] - ds[i]) / dt - 0.25 * (dv[i] + dv[i + 1])
+
+
 class CatenaryPreview:
     """Preview samples from the identified model and the measured forces.
 
@@ -193,25 +224,8 @@ class CatenaryPreview:
         ds = np.empty(count + 1)
         dv = np.empty(count + 1)
         _convolve(m.h_s, m.h_v, dF, first, count + 1, ds, dv)     # at t_first .. t_last
-        dt, j = m.dt, slice(first, first + count)
-        if self.bias_tau > 0.0 and self.measured[0] == first - 1 and first >= 1:
-            # the measured error at t_first, carried ahead with the decay bias_tau
-            error = self.measured[1] - (m.s_ref[first, 0] + ds[0])
-            tau = dt * np.arange(count + 1)
-            if math.isfinite(self.bias_tau):
-                decay = np.exp(-tau / self.bias_tau)
-                ds += error * decay
-                dv -= error / self.bias_tau * decay
-            else:
-                ds += error
-            if self.rate_tau > 0.0:
-                rate = self.measured[2] - (m.sd_ref[first, 0] + dv[0])
-                decay = np.exp(-tau / self.rate_tau)
-                ds += rate * self.rate_tau * (1.0 - decay)
-                dv += rate * decay
+        correct = self.bias_tau > 0.0 and self.measured[0] == first - 1 and first >= 1
         s3, sd3 = np.empty((count, 3)), np.empty((count, 3))
-        s3[:, 0], sd3[:, 0] = m.s_ref[j, 0] + ds[:-1], m.sd_ref[j, 0] + dv[:-1]
-        s3[:, 2], sd3[:, 2] = m.s_ref[j, 2] + ds[1:], m.sd_ref[j, 2] + dv[1:]
-        s3[:, 1] = m.s_ref[j, 1] + 0.5 * (ds[:-1] + ds[1:]) + 0.125 * dt * (dv[:-1] - dv[1:])
-        sd3[:, 1] = m.sd_ref[j, 1] + 1.5 * (ds[1:] - ds[:-1]) / dt - 0.25 * (dv[:-1] + dv[1:])
+        _preview_stages(m.s_ref, m.sd_ref, first, m.dt, ds, dv, correct, self.measured[1],
+                        self.measured[2], self.bias_tau, self.rate_tau, s3, sd3)
         support.put_many(first, s3, sd3)
