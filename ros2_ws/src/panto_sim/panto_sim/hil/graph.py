@@ -240,8 +240,10 @@ def node_graph(cfg: RunConfig) -> list:
         nodes.append(NodeSpec('live', 'panto_sim', 'live', dict(cfg.live),
                               model_parameters=False, announce=LIVE_ANNOUNCE))
     line = {'catenary': cfg.catenary} if cfg.catenary != 'eq1' else {}
+    # the elastic line follows /contact_force, not the clock (no wake-up per tick)
     nodes.append(NodeSpec('catenary', 'panto_sim', 'catenary',
-                          dict(peers, **priority, **line)))
+                          dict(peers, **priority, **line,
+                               **({'use_sim_time': False} if line else {}))))
     if spec is not None:
         parameters = dict(peers) if spec.clock_driven else {'use_sim_time': True}
         if spec.realtime_priority:

@@ -14,7 +14,10 @@ the support sample of step k-1 (the stage values the pantograph used) on
 ``/catenary/shape`` (:class:`panto_sim.catenary.loop.LineFeed`). In a realtime run (the
 run description's ``mode``) it sends with every prediction of step k the affine map of the
 prediction of step k+1 in F_{k+1} on ``/catenary/contact_map``, first: the simulator forms
-that prediction itself and need not wait for the answer to its force.
+that prediction itself and need not wait for the answer to its force. After step 0 the
+elastic line follows ``/contact_force`` alone: the node drops its ``/clock`` subscription
+(a tick per step would wake it for nothing), and the run starts it without ``use_sim_time``
+(its messages carry their steps' stamps; rclpy's clock subscription would wake it too).
 
 The time grid (dt, duration) follows the simulator's run description
 (``/pantograph/run_info``).
@@ -88,7 +91,8 @@ class CatenaryNode(Node):
         self.pub = self.create_publisher(CatenaryState, SUPPORT_TOPIC, STREAM_QOS)
         if self.spec.elastic:
             self._elastic_topics()
-        self.create_subscription(Clock, CLOCK_TOPIC, self._on_clock, CLOCK_TICK_QOS)
+        self._tick_subscription = self.create_subscription(Clock, CLOCK_TOPIC,
+                                                           self._on_clock, CLOCK_TICK_QOS)
         self.create_subscription(String, RUN_INFO_TOPIC, self._on_run_info, LATCHED_QOS)
         self.get_logger().info(self._describe())
         apply_realtime_priority(self, priority)
@@ -207,6 +211,9 @@ class CatenaryNode(Node):
         self.follower.published += 1
         if feed.shape_due():                      # formed after the prediction is out
             self._publish_shape(feed.shape())
+        if self._tick_subscription is not None:   # the line follows the forces from now on
+            self.destroy_subscription(self._tick_subscription)
+            self._tick_subscription = None
 
     def _publish_prediction(self):
         p = self.feed.current
