@@ -469,9 +469,12 @@ def test_lockstep_mpc_run_on_the_elastic_line_equals_the_offline_loop(tmp_path, 
     loop = run_elastic_closed_loop(params, controller, ElasticLine(description, dt),
                                    duration=duration, support_sink=controller.support_sample)
     force = run_file.contact_force()
-    assert np.array_equal(force['step'], np.arange(params.steps + 1))
-    assert np.array_equal(force['force'], loop.force)
+    logs = result.stdout + ''.join(                       # what a failure is explained by
+        f'\n--- {log.name}\n' + log.read_text()[-3000:]
+        for log in sorted((tmp_path / 'logs' / 'mpc').glob('*.log')))
+    assert np.array_equal(force['step'], np.arange(params.steps + 1)), logs
+    assert np.array_equal(force['force'], loop.force), logs
     state = run_file.series('/pantograph/state', ('u',))
-    assert np.array_equal(state['u'][:params.steps], loop.u)
+    assert np.array_equal(state['u'][:params.steps], loop.u), logs
     uplift = run_file.series('/pantograph/uplift', ('uplift',))['uplift']
     assert controller.mpc.offset_free.target is not None and np.any(uplift > 0)
