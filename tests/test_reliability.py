@@ -128,11 +128,12 @@ def test_runtime_parameter_changes_are_checked(spawn, tmp_path):
             pv = ParameterValue(type=ParameterType.PARAMETER_STRING, string_value=value)
         future = client.call_async(SetParameters.Request(
             parameters=[ParameterMsg(name=name, value=pv)]))
-        assert listener.wait_for(future.done, 10)
+        assert listener.wait_for(future.done, 60)
         return future.result().results[0]
 
     try:
-        simulator, _, logs = start_run(spawn, tmp_path, 0.001, 4.0, mode='realtime')
+        # long enough to outlast the calls on a busy machine; made to finish fast below
+        simulator, _, logs = start_run(spawn, tmp_path, 0.001, 60.0, mode='realtime')
         assert client.wait_for_service(timeout_sec=20)
         assert listener.wait_for(lambda: listener.messages['/pantograph/state'], 20)
         read_only = set_parameter('k1', 1.0)
@@ -147,14 +148,15 @@ def test_runtime_parameter_changes_are_checked(spawn, tmp_path):
         getter = listener.node.create_client(GetParameters, '/simulator/get_parameters')
         future = getter.call_async(GetParameters.Request(
             names=['real_time_factor', 'k1', 'timeout_policy']))
-        assert listener.wait_for(future.done, 10)
+        assert listener.wait_for(future.done, 60)
         rtf, k1, policy = future.result().values
         assert rtf.double_value == 2.0
         assert k1.double_value == 50000.0 and policy.string_value == 'hold'
-        finish(simulator, logs, timeout=60)
+        assert set_parameter('real_time_factor', 1000.0).successful     # the rest at once
+        finish(simulator, logs, timeout=120)
         assert listener.wait_for(lambda: any(
-            kv.key == 'step' and kv.value == '4000' for msg in listener.messages['/diagnostics']
-            for kv in msg.status[0].values), 10)
+            kv.key == 'step' and kv.value == '60000' for msg in listener.messages['/diagnostics']
+            for kv in msg.status[0].values), 30)
     finally:
         listener.close()
 
