@@ -258,6 +258,87 @@ def test_a_realtime_run_forms_each_prediction_from_the_map_of_the_step_before(sh
     assert 'pipelined 100 waited 0 inexact 1' in plant.input_report()
 
 
+def test_roll_forward_is_exact_for_a_contact_point_at_constant_velocity():
+    """roll_forward's s, s_dot at t_{i+1} are the line's (s_free + c F); beyond, the
+    prediction it forms is the exact continuation of a contact point moving at constant
+    velocity (s = s0 + v0 t) with the force and the compliances held."""
+    from panto_sim.hil.plant import roll_forward
+
+    dt, s0, v0, c_s, c_sd, force = 1e-3, 0.012, -0.3, -2.5e-4, -0.11, 35.0
+    p = np.array([s0, v0, s0 + v0 * dt - c_s * force, v0 - c_sd * force, c_s, c_sd])
+    for i in range(1, 20):
+        p = roll_forward(p, force, dt)
+        np.testing.assert_allclose(p, [s0 + v0 * i * dt, v0, s0 + v0 * (i + 1) * dt - c_s * force,
+                                       v0 - c_sd * force, c_s, c_sd], rtol=1e-12, atol=1e-15)
+
+
+class StallingLine(LaggingLine):
+    """The lagging catenary with a stall: the answers (map and prediction) to the forces of
+    steps ``stall`` are delivered ``lag`` steps late, in order."""
+
+    def __init__(self, line, stall, lag):
+        super().__init__(line)
+        self.stall, self.lag, self.held = stall, lag, []
+
+    def publish_force(self, k, force):
+        for release, p in [item for item in self.held if item[0] <= k]:
+            self.held.remove((release, p))
+            self.plant.on_prediction_map(p.step, self.plant.dt, p.next_offset, p.next_slope)
+            self.plant.on_prediction(p.step, self.plant.dt, p.vector)
+        if k in self.stall and k == self.feed.step + 1:
+            self.forces.append(force)
+            self.feed.advance(force)
+            self.held.append((k + self.lag, self.feed.current))
+            return
+        super().publish_force(k, force)
+
+    def publish_clock(self, k):
+        if not self.held:
+            super().publish_clock(k)
+
+
+def stalled_run(short_line, monkeypatch=None, hold=False):
+    from panto_sim.hil import plant as plant_module
+    from panto_sim.hil.settings import PlantSettings
+
+    params = load_parameters(str(REPO / 'ros2_ws/src/panto_sim/config/pantograph_pressing.yaml'),
+                             dt=ELASTIC_DT, duration=0.1)
+    description = load_catenary(short_line)
+    io = StallingLine(ElasticLine(description, ELASTIC_DT), range(40, 48), 6)
+    if hold:                  # the naive alternative: the newest exact prediction held
+        monkeypatch.setattr(plant_module, 'roll_forward', lambda p, force, dt: p)
+    settings = PlantSettings(mode='realtime', catenary=f'elastic:{short_line}',
+                             real_time_factor=1000.0, startup_timeout=1.0)
+    plant = io.plant = plant_module.Plant(params, settings, io, discovery_settle=0.0)
+    assert plant.run() == 0
+    offline = run_coupled(params, ElasticLine(description, ELASTIC_DT))
+    return plant, np.array(io.forces), offline.trajectory.contact_force
+
+
+def test_a_realtime_run_rolls_late_predictions_forward_and_keeps_its_pace(short_line,
+                                                                         monkeypatch):
+    """Realtime, a catenary stalled for 8 steps (its answers 6 steps late): the plant does not
+    wait; the late predictions are rolled forward from the newest exact one with the forces
+    it sent, each counted and compared with the line's own when that comes. F stays closer
+    to the offline run than with the newest prediction held (pressing set, short line:
+    max |F - offline| 5.5 N rolled forward, 7.2 N held)."""
+    plant, force, offline = stalled_run(short_line)
+    stats = plant.stats
+    assert stats.predictions_waited == 0
+    assert 8 <= stats.predictions_extrapolated <= 8 + 6 and stats.max_extrapolation <= 7
+    assert stats.predictions_pipelined + stats.predictions_extrapolated == 100
+    assert 0.0 < stats.max_extrapolation_error < 1e-3          # m
+    assert f'extrapolated {stats.predictions_extrapolated}' in plant.input_report()
+    before = slice(0, 41)                                      # F_0 .. F_40: before the stall
+    np.testing.assert_allclose(force[before], offline[before], rtol=0, atol=1e-9 * 105.0)
+    error = np.abs(force - offline).max()
+    held, held_force, _ = stalled_run(short_line, monkeypatch, hold=True)
+    held_error = np.abs(held_force - offline).max()
+    print(f'max |F - offline|: rolled forward {error:.3f} N, held {held_error:.3f} N; '
+          f'|s - the line\'s s| <= {stats.max_extrapolation_error * 1e3:.4f} mm')
+    assert error < held_error
+
+
 def test_the_realtime_node_set_forms_predictions_from_the_catenarys_maps(short_line, tmp_path,
                                                                          ros_env):
     """Realtime on the FE line: the catenary sends the map of each next prediction on

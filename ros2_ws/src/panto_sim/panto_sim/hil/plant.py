@@ -15,7 +15,11 @@ F_{k+1} solved within the step and published at once (the catenary advances with
 Realtime runs are pipelined by one step: unless the line's own prediction of step k (k >= 1)
 is already there, it is formed here from F_k and the affine map of it the catenary sent with
 its prediction of step k-1 (``/catenary/contact_map``), so the catenary has a whole step to
-answer F_k; with neither in time the step waits for the first of the two (and is late).
+answer F_k. With neither in time the step waits up to half its ``deadline_tolerance`` for
+them; then, unless ``timeout_policy`` is ``stop`` (which waits), the prediction is rolled
+forward from the newest exact one the catenary sent and the forces this loop sent since
+(:func:`roll_forward`, counted as extrapolated): a realtime run keeps its pace, as it holds a
+late support sample of eq. (1).
 
 ``lockstep`` waits for the inputs of every step (deterministic); ``realtime`` paces the steps
 to the wall clock and uses the newest inputs (zero-order hold).  A missing input is handled
@@ -78,6 +82,17 @@ class PlantIO(Protocol):
     def log(self, level: str, text: str) -> None: ...         # 'info', 'warn', 'error'
 
 
+def roll_forward(p, force: float, dt: float) -> np.ndarray:
+    """The prediction of step i+1 from that of step i, p (6,) (coupling.PREDICTION_FIELDS),
+    and F_{i+1}: s, s_dot at t_{i+1} as the line predicted them (s_free + c_s F, s_dot_free +
+    c_s_dot F); beyond, the contact point at constant velocity with the force held and the
+    compliances held. (A constant acceleration from the change of s_dot over the step does
+    worse: s_dot has kinks where x_c crosses an element's node.)"""
+    s = p[2] + p[4] * force
+    sd = p[3] + p[5] * force
+    return np.array([s, sd, s + dt * sd - p[4] * force, sd - p[5] * force, p[4], p[5]])
+
+
 class RunStopped(RuntimeError):
     """The run cannot go on (timeout policy ``stop``, a refused input, cross-talk)."""
 
@@ -120,6 +135,11 @@ class Plant:
         self.predictions = StepBuffer()   # the elastic line's, by step
         self.next_maps = StepBuffer()     # realtime: (offset, slope) of p_{k+1} by step k
         self._formed = {}                 # realtime: predictions formed from maps, by step
+        self._newest = (-1, None)         # realtime: newest exact prediction (step, (6,))
+        self._newest_map = (-1, None)     # realtime: newest map (step k, (offset, slope))
+        self._extrapolated = {}           # realtime: s_k of the extrapolated predictions
+        self._sent_forces = np.zeros(self.steps + 2)   # F_k as published, by step
+        self._deadline = 0.0              # realtime: wall deadline of the step in progress
         self._support = self._prediction = None   # the inputs of the step in progress
         self._force = 0.0                 # F_k of the step in progress
         self.stats = RunStats(dt=self.dt)
@@ -175,6 +195,12 @@ class Plant:
                                       np.all(np.isfinite(value)) else
                                       'non-finite catenary prediction')
             return
+        if step > self._newest[0]:
+            self._newest = (step, value)
+        s_used = self._extrapolated.pop(step, None)
+        if s_used is not None:            # how far the rolled-forward s_k was from the line's
+            self.stats.max_extrapolation_error = max(self.stats.max_extrapolation_error,
+                                                     abs(s_used - float(value[0])))
         formed = self._formed.pop(step, None)
         if formed is not None and np.any(np.abs(formed[0] - value) > formed[1]):
             self.stats.predictions_inexact += 1     # the dropper set changed in the step
@@ -191,6 +217,8 @@ class Plant:
         slope = np.asarray(slope, dtype=np.float64)
         if np.all(np.isfinite(offset)) and np.all(np.isfinite(slope)):
             self.next_maps.put(step, (offset, slope))
+            if step > self._newest_map[0]:
+                self._newest_map = (step, (offset, slope))
 
     def on_command(self, step: int, force: float) -> None:
         """A command u [N] for ``step``; late ones are counted as stale and ignored."""
@@ -267,6 +295,8 @@ class Plant:
         cannot go on without it); realtime: :meth:`pipelined_prediction`."""
         if self.settings.mode == 'realtime' and k > 0:
             value = self.pipelined_prediction(k)
+            if value is None and self.settings.timeout_policy != POLICY_STOP:
+                value = self._late_prediction(k)
             if value is not None:
                 return value
         def retrigger():
@@ -290,6 +320,37 @@ class Plant:
         if value is REJECTED:
             raise RunStopped(self._rejections.pop(k, 'catenary prediction refused'))
         return value[0]
+
+    def _late_prediction(self, k):
+        """Realtime, neither the line's p_k nor the map for it in time: wait up to half the
+        deadline tolerance after the step's deadline (SPIN_MARGIN at least), then
+        :meth:`extrapolated_prediction` (None: nothing to roll forward from yet)."""
+        wait = self._deadline + 0.5 * self.settings.deadline_tolerance - time.perf_counter()
+        # a late step is not paced: it still delivers what came (SPIN_MARGIN at least)
+        if self.spin_until(lambda: self.predictions.has(k) or self.next_maps.has(k - 1),
+                           max(wait, SPIN_MARGIN)):
+            self.stats.predictions_waited += 1
+            return self.pipelined_prediction(k)
+        return self.extrapolated_prediction(k)
+
+    def extrapolated_prediction(self, k):
+        """p_k rolled forward (:func:`roll_forward`) from the newest exact prediction the
+        catenary sent (its own p_j, or p_{j+1} formed from the map sent with p_j) with the
+        forces F_{j+1} .. F_k this loop published; counted. None before any prediction."""
+        step, p = self._newest
+        map_step, found = self._newest_map
+        if found is not None and map_step + 1 > step and map_step + 1 <= k:
+            step, p = map_step + 1, found[0] + self._sent_forces[map_step + 1] * found[1]
+        if p is None or step > k:
+            return None
+        for i in range(step + 1, k + 1):
+            p = roll_forward(p, self._sent_forces[i], self.dt)
+        self.stats.predictions_extrapolated += 1
+        self.stats.max_extrapolation = max(self.stats.max_extrapolation, k - step)
+        if len(self._extrapolated) > 1000:        # the line's own never came for these
+            self._extrapolated.clear()
+        self._extrapolated[k] = float(p[0])
+        return p
 
     def pipelined_prediction(self, k):
         """Realtime: the line's own prediction of step k if it is there, else p_k = offset +
@@ -569,6 +630,7 @@ class Plant:
                 anchor_step = k
             pace_factor = settings.real_time_factor
             deadline = anchor_wall + (k - anchor_step) * self.dt / pace_factor
+            self._deadline = deadline
             if realtime:
                 self.pace(deadline)
             else:
@@ -625,5 +687,6 @@ class Plant:
         result = self.coupled(z, u, self._prediction, self._force, k,
                               p1=self.uplift_for(k))
         self._force = result.force
+        self._sent_forces[k + 1] = result.force
         self.io.publish_force(k + 1, result.force)
         return result.z

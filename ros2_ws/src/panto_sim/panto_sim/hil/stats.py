@@ -29,6 +29,9 @@ class RunStats:
     predictions_pipelined: int = 0    # elastic realtime: formed from the catenary's map
     predictions_waited: int = 0       # elastic realtime: neither map nor prediction in time
     predictions_inexact: int = 0      # formed ones the line's own prediction disagreed with
+    predictions_extrapolated: int = 0   # elastic realtime: late, rolled forward
+    max_extrapolation: int = 0        # steps rolled forward at most
+    max_extrapolation_error: float = 0.0   # |s_k rolled forward - the line's s_k| [m]
     retriggers: int = 0
     max_constraint_pos: float = 0.0
     max_constraint_vel: float = 0.0

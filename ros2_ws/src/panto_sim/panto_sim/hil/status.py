@@ -28,7 +28,10 @@ def status_values(plant, k: int) -> dict:
     if plant.settings.mode == 'realtime' and plant.coupled is not None:
         values.update({'predictions_pipelined': st.predictions_pipelined,
                        'predictions_waited': st.predictions_waited,
-                       'predictions_inexact': st.predictions_inexact})
+                       'predictions_inexact': st.predictions_inexact,
+                       'predictions_extrapolated': st.predictions_extrapolated,
+                       'max_extrapolation_steps': st.max_extrapolation,
+                       'max_extrapolation_error_m': f'{st.max_extrapolation_error:.3e}'})
     if plant.settings.mode == 'realtime':
         values.update({'deadline_misses': st.deadline_misses,
                        'max_lateness_ms': f'{st.max_lateness * 1e3:.3f}',
@@ -46,6 +49,8 @@ def input_report(plant) -> str:
             f'{st.support_missed} taylor {st.support_taylor}'
             + (f'; uplift missed {plant.uplift_missed}' if plant.uplift_missed else '')
             + (f'; catenary predictions pipelined {st.predictions_pipelined} waited '
-               f'{st.predictions_waited} inexact {st.predictions_inexact}'
+               f'{st.predictions_waited} inexact {st.predictions_inexact} extrapolated '
+               f'{st.predictions_extrapolated} (up to {st.max_extrapolation} steps, |s - the '
+               f'line\'s s| <= {st.max_extrapolation_error * 1e3:.3f} mm)'
                if plant.settings.mode == 'realtime' and plant.coupled is not None else '')
             + ''.join(f'; {line}' for line in plant.interface_problems))
