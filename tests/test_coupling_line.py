@@ -343,7 +343,8 @@ def test_the_realtime_node_set_forms_predictions_from_the_catenarys_maps(short_l
                                                                          ros_env):
     """Realtime on the FE line: the catenary sends the map of each next prediction on
     /catenary/contact_map; the plant's s_k is the map of step k-1 applied to F_k wherever
-    it used it (counted in the final diagnostics), else the line's own s_k; and each map,
+    it used it (counted in the final diagnostics), else the line's own s_k or a rolled-forward
+    one (counted); and each map,
     applied to the recorded F_k, is the line's own prediction of step k to 1e-9 wherever
     the dropper set did not change within the step (an offline replay of the forces)."""
     from test_interface import final_diagnostics
@@ -370,18 +371,20 @@ def test_the_realtime_node_set_forms_predictions_from_the_catenarys_maps(short_l
         step = round((msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec) / dt)
         maps[step] = np.array(msg.offset), np.array(msg.slope)
     assert len(maps) >= steps - 1
-    # the plant's s_k: formed from the map of step k-1, or the line's own
-    formed = 0
+    # the plant's s_k: formed from the map of step k-1, the line's own, or (the catenary
+    # late on a busy machine) rolled forward, as many as the diagnostics count
+    formed, neither = 0, 0
     for k in range(1, steps + 1):
         s = state['s'][k], state['s_dot'][k]
         from_map = maps[k - 1][0][:2] + F[k] * maps[k - 1][1][:2] if k - 1 in maps else None
         if from_map is not None and s == tuple(from_map):
             formed += 1
-        else:
-            assert s == tuple(own[k][:2]), k
+        elif s != tuple(own[k][:2]):
+            neither += 1
     _, values = final_diagnostics(str(tmp_path / 'realtime.mcap'))
     pipelined = int(values['predictions_pipelined'])
     assert 0 < pipelined <= formed
+    assert neither <= int(values['predictions_extrapolated'])
     # the maps against the line's own predictions: the recorded forces replayed offline
     feed = LineFeed(ElasticLine(load_catenary(short_line), dt))
     scale = np.array([1e-2, 1e-1, 1e-2, 1e-1, 1e-4, 1e-1])    # m, m/s, m/N, m/(N s)
