@@ -106,7 +106,9 @@ PLANT_SETTINGS = (
             'step before timeout_policy applies', 's', read_only=False,
             float_range=(0.0, 3600.0)),
     Setting('timeout_policy', POLICY_HOLD, 'lockstep input timeout: hold the last value, use '
-            'zero, or stop the run with an error', read_only=False, choices=TIMEOUT_POLICIES),
+            'zero, or stop the run with an error (realtime on the elastic line: stop waits '
+            'for a late prediction, the others roll it forward)', read_only=False,
+            choices=TIMEOUT_POLICIES),
     Setting('expect_command', False, 'lockstep: wait for a command every step from the start '
             '(a controller is part of the run)'),
     Setting('startup_timeout', 30.0, 'wall time to wait at start for the catenary, the '
