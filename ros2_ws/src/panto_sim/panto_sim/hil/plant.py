@@ -336,13 +336,14 @@ class Plant:
     def extrapolated_prediction(self, k):
         """p_k rolled forward (:func:`roll_forward`) from the newest exact prediction the
         catenary sent (its own p_j, or p_{j+1} formed from the map sent with p_j) with the
-        forces F_{j+1} .. F_k this loop published; counted. None before any prediction."""
+        forces F_{j+1} .. F_k this loop published; counted. None before any prediction, or
+        when the newest is older than ``support_timeout`` (simulation time): the step waits."""
         step, p = self._newest
         map_step, found = self._newest_map
         if found is not None and map_step + 1 > step and map_step + 1 <= k:
             step, p = map_step + 1, found[0] + self._sent_forces[map_step + 1] * found[1]
-        if p is None or step > k:
-            return None
+        if p is None or step > k or (k - step) * self.dt > self.settings.support_timeout:
+            return None                # nothing yet, or the line silent too long: wait
         for i in range(step + 1, k + 1):
             p = roll_forward(p, self._sent_forces[i], self.dt)
         self.stats.predictions_extrapolated += 1
