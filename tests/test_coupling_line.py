@@ -298,13 +298,15 @@ class StallingLine(LaggingLine):
 
 
 def stalled_run(short_line, monkeypatch=None, hold=False):
+    """(plant, F sent, offline F) of the pressing set on the short line, 0.1 s, realtime,
+    against a catenary whose answers to the forces of steps 40-47 come 4 steps late."""
     from panto_sim.hil import plant as plant_module
     from panto_sim.hil.settings import PlantSettings
 
     params = load_parameters(str(REPO / 'ros2_ws/src/panto_sim/config/pantograph_pressing.yaml'),
                              dt=ELASTIC_DT, duration=0.1)
     description = load_catenary(short_line)
-    io = StallingLine(ElasticLine(description, ELASTIC_DT), range(40, 48), 6)
+    io = StallingLine(ElasticLine(description, ELASTIC_DT), range(40, 48), 4)
     if hold:                  # the naive alternative: the newest exact prediction held
         monkeypatch.setattr(plant_module, 'roll_forward', lambda p, force, dt: p)
     settings = PlantSettings(mode='realtime', catenary=f'elastic:{short_line}',
@@ -317,15 +319,17 @@ def stalled_run(short_line, monkeypatch=None, hold=False):
 
 def test_a_realtime_run_rolls_late_predictions_forward_and_keeps_its_pace(short_line,
                                                                          monkeypatch):
-    """Realtime, a catenary stalled for 8 steps (its answers 6 steps late): the plant does not
+    """Realtime, a catenary stalled for 8 steps (its answers 4 steps late): the plant does not
     wait; the late predictions are rolled forward from the newest exact one with the forces
     it sent, each counted and compared with the line's own when that comes. F stays closer
     to the offline run than with the newest prediction held (pressing set, short line:
-    max |F - offline| 5.5 N rolled forward, 7.2 N held)."""
+    max |F - offline| 5.9 N rolled forward, 6.7 N held)."""
+    from panto_sim.hil.plant import ROLL_FORWARD_LIMIT
+
     plant, force, offline = stalled_run(short_line)
     stats = plant.stats
     assert stats.predictions_waited == 0
-    assert 8 <= stats.predictions_extrapolated <= 8 + 6 and stats.max_extrapolation <= 7
+    assert 8 <= stats.predictions_extrapolated <= 8 + 4 and stats.max_extrapolation <= 5
     assert stats.predictions_pipelined + stats.predictions_extrapolated == 100
     assert 0.0 < stats.max_extrapolation_error < 1e-3          # m
     assert f'extrapolated {stats.predictions_extrapolated}' in plant.input_report()
@@ -337,6 +341,11 @@ def test_a_realtime_run_rolls_late_predictions_forward_and_keeps_its_pace(short_
     print(f'max |F - offline|: rolled forward {error:.3f} N, held {held_error:.3f} N; '
           f'|s - the line\'s s| <= {stats.max_extrapolation_error * 1e3:.4f} mm')
     assert error < held_error
+    # beyond ROLL_FORWARD_LIMIT ahead of the newest exact prediction the step waits instead
+    limit = round(ROLL_FORWARD_LIMIT / ELASTIC_DT)
+    plant._newest, plant._newest_map = (50, np.ones(6)), (-1, None)
+    assert plant.extrapolated_prediction(50 + limit) is not None
+    assert plant.extrapolated_prediction(50 + limit + 1) is None
 
 
 def test_the_realtime_node_set_forms_predictions_from_the_catenarys_maps(short_line, tmp_path,

@@ -18,8 +18,9 @@ its prediction of step k-1 (``/catenary/contact_map``), so the catenary has a wh
 answer F_k. With neither in time the step waits up to half its ``deadline_tolerance`` for
 them; then, unless ``timeout_policy`` is ``stop`` (which waits), the prediction is rolled
 forward from the newest exact one the catenary sent and the forces this loop sent since
-(:func:`roll_forward`, counted as extrapolated): a realtime run keeps its pace, as it holds a
-late support sample of eq. (1).
+(:func:`roll_forward`, counted as extrapolated; at most ROLL_FORWARD_LIMIT ahead of the line,
+beyond which the step waits): a realtime run keeps its pace through a short stall of the
+catenary, as it holds a late support sample of eq. (1).
 
 ``lockstep`` waits for the inputs of every step (deterministic); ``realtime`` paces the steps
 to the wall clock and uses the newest inputs (zero-order hold).  A missing input is handled
@@ -54,6 +55,10 @@ RETRIGGER = 0.1
 #: Realtime: sleep through the executor until this long before a deadline, then spin [s].
 SPIN_MARGIN = 0.0003
 DIAGNOSTICS_PERIOD = 1.0  # [s] wall clock
+#: Realtime, elastic line: a late prediction is rolled forward at most this far [s]
+#: (simulation time); beyond, the step waits for the line. The error grows with the horizon:
+#: |s - the line's s| <= 0.05 mm at 4 steps, ~10 mm at 34 steps (bench_hil, dt = 1 ms).
+ROLL_FORWARD_LIMIT = 0.005
 #: A prediction formed from a map is exact when it differs from the line's own by no more
 #: than this much of its terms |offset| + |F slope| (rounding; a dropper set change is more).
 MAP_TOLERANCE = 1e-9
@@ -337,13 +342,15 @@ class Plant:
         """p_k rolled forward (:func:`roll_forward`) from the newest exact prediction the
         catenary sent (its own p_j, or p_{j+1} formed from the map sent with p_j) with the
         forces F_{j+1} .. F_k this loop published; counted. None before any prediction, or
-        when the newest is older than ``support_timeout`` (simulation time): the step waits."""
+        when the newest is more than ROLL_FORWARD_LIMIT (or ``support_timeout``) of
+        simulation time older: the step waits."""
         step, p = self._newest
         map_step, found = self._newest_map
         if found is not None and map_step + 1 > step and map_step + 1 <= k:
             step, p = map_step + 1, found[0] + self._sent_forces[map_step + 1] * found[1]
-        if p is None or step > k or (k - step) * self.dt > self.settings.support_timeout:
-            return None                # nothing yet, or the line silent too long: wait
+        limit = round(min(ROLL_FORWARD_LIMIT, self.settings.support_timeout) / self.dt)
+        if p is None or step > k or k - step > limit:
+            return None                # nothing yet, or too far ahead of the line: wait
         for i in range(step + 1, k + 1):
             p = roll_forward(p, self._sent_forces[i], self.dt)
         self.stats.predictions_extrapolated += 1
