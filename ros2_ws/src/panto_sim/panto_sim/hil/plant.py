@@ -510,6 +510,11 @@ class Plant:
         if s.wait_for_subscribers:
             needs.append((f'{s.wait_for_subscribers} state subscriber(s)',
                           lambda: self.io.state_subscribers() >= s.wait_for_subscribers))
+            # a recorder reports once its readers matched this node's writers (a volatile
+            # reader matched after the first steps would miss them)
+            ready = getattr(self.io, 'recorders_ready', None)
+            if ready is not None:
+                needs.append(('report from every recorder (its subscriptions matched)', ready))
         for what, check in needs:
             if not self.spin_until(check, s.startup_timeout):
                 if s.mode == 'lockstep' or 'subscriber' in what:

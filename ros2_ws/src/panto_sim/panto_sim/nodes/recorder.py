@@ -144,6 +144,7 @@ class RecorderNode(Node):
         self.stop_requested, self.failure, self._closed = None, None, False
         self._t_first = self._t_last = None
         self._last_progress = 0.0
+        self._has_matched = False
         self.session = self._open_session(values, types)
         self.progress = None
         if values['pace_plant'] and self.session.plant:
@@ -244,8 +245,18 @@ class RecorderNode(Node):
         if warning:
             self.get_logger().warning(warning)
 
+    def _matched(self) -> bool:
+        """Whether the subscriptions on the simulator's topics have matched their publishers
+        (then the first progress goes out: the plant starts only after it)."""
+        if not self._has_matched:
+            self._has_matched = all(
+                self.subscriptions_by_topic[name].get_publisher_count() > 0
+                for name in (panto_topics.STATE_TOPIC, panto_topics.CONTACT_FORCE_TOPIC)
+                if name in self.subscriptions_by_topic)
+        return self._has_matched
+
     def _publish_progress(self) -> None:
-        if self.progress is not None and not self._closed:
+        if self.progress is not None and not self._closed and self._matched():
             self._last_progress = time.monotonic()
             self.progress.publish(self.session.progress())
 

@@ -43,6 +43,7 @@ from panto_sim.topics import (
     COMMAND_TOPIC,
     CONTACT_FORCE_TOPIC,
     DIAGNOSTICS_TOPIC,
+    PROGRESS_TOPIC,
     RUN_INFO_TOPIC,
     STATE_TOPIC,
     SUPPORT_TOPIC,
@@ -157,6 +158,9 @@ class SimulatorNode(Node):
 
     def state_subscribers(self):
         return self.count_subscribers(STATE_TOPIC)
+
+    def recorders_ready(self):
+        return self.recorders.reported() >= self.count_publishers(PROGRESS_TOPIC)
 
     def log(self, level, text):
         logger = self.get_logger()        # one call site per severity (rclpy requires it)

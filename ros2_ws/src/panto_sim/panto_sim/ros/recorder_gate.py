@@ -30,6 +30,10 @@ class RecorderBackpressure:
         self.gate = RecorderGate(dt)
         node.create_subscription(Header, PROGRESS_TOPIC, self._on_progress, PROGRESS_QOS)
 
+    def reported(self) -> int:
+        """The recorders heard from (each reports once its subscriptions have matched)."""
+        return len(self.gate.progress)
+
     def _on_progress(self, msg: Header) -> None:
         self.gate.on_progress(msg.frame_id, msg.stamp.sec, msg.stamp.nanosec)
 
@@ -52,7 +56,6 @@ class ProgressPublisher:
         self.recorder_id = recorder_id
         self.publisher = node.create_publisher(Header, PROGRESS_TOPIC, PROGRESS_QOS)
         self.sent = None
-        self.publish(None)
 
     def publish(self, stamp_ns: int | None) -> None:
         """Publish ``stamp_ns`` (None: nothing written yet) unless it was the last sent."""
