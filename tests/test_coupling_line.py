@@ -211,6 +211,9 @@ class LaggingLine:
     def state_subscribers(self):
         return 0
 
+    def recorders_ready(self):
+        return True
+
     def hold(self, k):
         pass
 

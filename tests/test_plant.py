@@ -134,6 +134,9 @@ class FakeIO:
     def state_subscribers(self):
         return 1
 
+    def recorders_ready(self):
+        return True
+
     def hold(self, k):
         self.held = k
 

@@ -83,6 +83,7 @@ class PlantIO(Protocol):
     #                                                     'uplift'
     def interface_problems(self) -> list: ...   # one line per incompatible type on a topic
     def state_subscribers(self) -> int: ...
+    def recorders_ready(self) -> bool: ...       # every recorder's readers have matched
     def hold(self, k: int) -> None: ...          # lockstep: wait while a recorder is behind
     def log(self, level: str, text: str) -> None: ...         # 'info', 'warn', 'error'
 
@@ -512,9 +513,8 @@ class Plant:
                           lambda: self.io.state_subscribers() >= s.wait_for_subscribers))
             # a recorder reports once its readers matched this node's writers (a volatile
             # reader matched after the first steps would miss them)
-            ready = getattr(self.io, 'recorders_ready', None)
-            if ready is not None:
-                needs.append(('report from every recorder (its subscriptions matched)', ready))
+            needs.append(('report from every recorder (its subscriptions matched)',
+                          self.io.recorders_ready))
         for what, check in needs:
             if not self.spin_until(check, s.startup_timeout):
                 if s.mode == 'lockstep' or 'subscriber' in what:
