@@ -55,6 +55,11 @@ DRAIN_IDLE = 0.3  # [s] without a message that ends the drain after a stop signa
 DRAIN_MAX = 3.0  # [s] upper bound of the drain (a live publisher never lets it go idle)
 BATCH_TAKE = 256  # messages taken per callback beyond the executor's one
 PROGRESS_PERIOD = 0.02  # [s] shortest interval between two progress messages
+#: Topics of every run (the simulator's and the catenary's): the first progress report
+#: waits for a matched publisher on each.
+REQUIRED_PUBLISHERS = (panto_topics.STATE_TOPIC, panto_topics.CONTACT_FORCE_TOPIC,
+                       panto_topics.SUPPORT_TOPIC)
+MATCH_GRACE = 5.0  # [s] the first report waits at most this long for the other publishers
 
 
 def import_message_type(type_name: str):
@@ -144,12 +149,13 @@ class RecorderNode(Node):
         self.stop_requested, self.failure, self._closed = None, None, False
         self._t_first = self._t_last = None
         self._last_progress = 0.0
-        self._has_matched = False
+        self._has_matched, self._required_since = False, None
         self.session = self._open_session(values, types)
         self.progress = None
         if values['pace_plant'] and self.session.plant:
             self.progress = ProgressPublisher(self, f'{self.get_fully_qualified_name()}#'
                                                     f'{os.getpid()}')
+        self._type_names = {name: type_name for name, (_, type_name) in types.items()}
         self.subscriptions_by_topic = {
             name: self.create_subscription(
                 msg_type, name, self._callback(name),
@@ -246,14 +252,40 @@ class RecorderNode(Node):
             self.get_logger().warning(warning)
 
     def _matched(self) -> bool:
-        """Whether the subscriptions on the simulator's topics have matched their publishers
-        (then the first progress goes out: the plant starts only after it)."""
-        if not self._has_matched:
-            self._has_matched = all(
-                self.subscriptions_by_topic[name].get_publisher_count() > 0
-                for name in (panto_topics.STATE_TOPIC, panto_topics.CONTACT_FORCE_TOPIC)
-                if name in self.subscriptions_by_topic)
+        """Whether the subscriptions have matched the run's publishers (then the first
+        progress goes out: the plant starts only after it): a publisher on each of
+        REQUIRED_PUBLISHERS and every publisher of the recorded type the graph shows on the
+        other topics (one of incompatible QoS never matches: after MATCH_GRACE it is named
+        in a warning and not waited for)."""
+        if self._has_matched:
+            return True
+        required, others = [], []
+        for name, subscription in self.subscriptions_by_topic.items():
+            matched = subscription.get_publisher_count()
+            if name in REQUIRED_PUBLISHERS:
+                if matched < 1:
+                    required.append(name)
+            elif matched < self._typed_publishers(name):
+                others.append(name)
+        now = time.monotonic()
+        if required or not others:
+            self._required_since = None if required else now
+            self._has_matched = not required
+            return self._has_matched
+        if self._required_since is None:
+            self._required_since = now
+        if now - self._required_since >= MATCH_GRACE:
+            self.get_logger().warning(
+                f'{", ".join(others)}: a publisher not matched after {MATCH_GRACE:g} s '
+                f'(incompatible QoS?); recording without waiting for it')
+            self._has_matched = True
         return self._has_matched
+
+    def _typed_publishers(self, name: str) -> int:
+        """The publishers on ``name`` in the graph whose type is the recorded one."""
+        type_name = self._type_names[name]
+        return sum(info.topic_type == type_name
+                   for info in self.get_publishers_info_by_topic(name))
 
     def _publish_progress(self) -> None:
         if self.progress is not None and not self._closed and self._matched():
