@@ -279,6 +279,41 @@ def test_realtime_priority_reaches_every_thread_of_the_plant_and_its_feeders(
     finish(simulator, logs, timeout=60)
 
 
+def test_a_nice_value_reaches_every_thread_of_a_feeder(spawn, tmp_path, feedforward_1ms):
+    """A feedforward with ``nice`` -10: every thread (the DDS threads too) at normal
+    scheduling and nice -10, read from the kernel by thread id."""
+    try:
+        os.setpriority(os.PRIO_PROCESS, 0, -1)
+        os.setpriority(os.PRIO_PROCESS, 0, 0)
+    except OSError:
+        pytest.skip('a negative nice value is not permitted here (needs CAP_SYS_NICE)')
+    log = open(tmp_path / 'feedforward.log', 'w+', encoding='utf-8')
+    node = spawn(node_cmd('panto_control', 'feedforward', feedforward_file=feedforward_1ms,
+                          dt=0.001, duration=5.0, nice=-10), stdout=log, stderr=log)
+
+    def nice_values():
+        found = set()
+        for tid in os.listdir(f'/proc/{node.pid}/task'):
+            try:
+                found.add((os.sched_getscheduler(int(tid)),
+                           os.getpriority(os.PRIO_PROCESS, int(tid))))
+            except OSError:        # the thread ended meanwhile
+                pass
+        return found
+
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline and node.poll() is None:
+        log.seek(0)
+        if 'nice -10 for every thread' in log.read():
+            break
+        time.sleep(0.05)
+    log.seek(0)
+    assert node.poll() is None, log.read()
+    assert nice_values() == {(os.SCHED_OTHER, -10)}, (nice_values(), log.read())
+    node.send_signal(signal.SIGINT)
+    node.wait(timeout=30)
+
+
 @pytest.mark.parametrize('policy', ['hold', 'zero', 'stop'])
 def test_controller_killed_in_lockstep(spawn, tmp_path, feedforward_1ms, policy):
     listener = Listener(TOPICS)

@@ -98,6 +98,26 @@ def test_a_prioritized_realtime_run_gives_the_nodes_that_feed_the_plant_a_lower_
     assert low[0].parameters['realtime_priority'] == 1                  # FIFO's lowest
 
 
+def test_on_the_elastic_line_a_feedforward_runs_at_a_nice_value_not_sched_fifo():
+    """The elastic catenary is in the step's loop: SCHED_FIFO goes to it, the simulator and
+    a controller that answers the plant; the feedforward (50 steps ahead) gets nice -10."""
+    from panto_sim.hil.graph import AHEAD_NICE
+
+    for name, expected in (('feedforward', {'nice': AHEAD_NICE}),
+                           ('pid', {'realtime_priority': 49}),
+                           ('mpc', {'realtime_priority': 49})):
+        nodes = {n.name: n.parameters for n in node_graph(RunConfig(
+            mode='realtime', controller=name, realtime_priority=50, dt=0.001,
+            catenary='elastic'))}
+        assert nodes['catenary']['realtime_priority'] == 49
+        controller = nodes[name]
+        assert {key: controller[key] for key in ('nice', 'realtime_priority')
+                if key in controller} == expected, (name, controller)
+    lockstep = node_graph(RunConfig(mode='lockstep', controller='feedforward',
+                                    realtime_priority=50, catenary='elastic'))
+    assert all('nice' not in n.parameters for n in lockstep)
+
+
 def test_a_domain_held_by_another_run_is_refused_with_one_line(tmp_path):
     domain, lock = allocate_domain()
     try:

@@ -53,5 +53,6 @@ CONTROLLER = ControllerSpec(
     name='feedforward', package='panto_control', executable='feedforward', clock_driven=True,
     parameters=lambda cfg: {'feedforward_file': feedforward_path(cfg)},
     attachment=feedforward_path, check=_check_run, realtime_priority=True,
+    publishes_ahead=True,
     loop=ControllerType('feedforward', _build, 'the offline feedforward file held on its grid',
                         settings={'file': ''}, file_settings=('file',), check=_check))

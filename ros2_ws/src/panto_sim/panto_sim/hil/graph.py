@@ -82,6 +82,10 @@ class ControllerSpec:
     the catenary then publishes that far ahead (the known line geometry ahead of a train).
     ``realtime_priority``: the node takes the ``realtime_priority`` setting
     (:data:`panto_sim.hil.settings.PEER_PRIORITY`), so a realtime run can give it one.
+    ``publishes_ahead``: none of its commands answers the plant, all go out ``lookahead``
+    steps ahead of the clock (a file played back); it takes the ``nice`` setting
+    (:data:`~panto_sim.hil.settings.PEER_NICE`) and :func:`peer_scheduling` may give it
+    that instead of SCHED_FIFO.
     No ``executable``: a controller of the offline closed loop only. ``loop``: its adapter
     to the offline closed loop (a type of the control package, opaque here), or None.
     """
@@ -95,6 +99,7 @@ class ControllerSpec:
     check: Callable = lambda cfg, params: None
     preview: Callable = lambda cfg: 0.0
     realtime_priority: bool = False
+    publishes_ahead: bool = False
     loop: object = None
 
 
@@ -214,6 +219,29 @@ def peer_priority(cfg: RunConfig) -> int:
     return max(1, int(cfg.realtime_priority) - 1)
 
 
+#: The nice value of a node that publishes ahead where SCHED_FIFO is kept for the step's loop.
+AHEAD_NICE = -10
+
+
+def peer_scheduling(cfg: RunConfig, spec: ControllerSpec | None = None) -> dict:
+    """The scheduling parameters of a node that feeds the plant: {'realtime_priority':
+    :func:`peer_priority`}, or {} without one.
+
+    SCHED_FIFO is a budget (:mod:`panto_sim.hil.realtime`: a core filled by realtime threads
+    stops them for ~50 ms). On the elastic line the catenary is in the step's loop and, with
+    the simulator, takes over a core of realtime time at 1 kHz; there a controller that
+    ``publishes_ahead`` (50 steps in a realtime run, more than such a stop) gets
+    {'nice': AHEAD_NICE} instead: a larger share of a busy core than CPU-bound neighbours,
+    outside the budget.
+    """
+    priority = peer_priority(cfg)
+    if not priority:
+        return {}
+    if spec is not None and spec.publishes_ahead and cfg.catenary != 'eq1':
+        return {'nice': AHEAD_NICE}
+    return {'realtime_priority': priority}
+
+
 #: Marker of the live-view node's lines that ``panto run`` shows (addresses, final count).
 LIVE_ANNOUNCE = 'live view: '
 
@@ -225,7 +253,7 @@ def node_graph(cfg: RunConfig) -> list:
         raise ValueError(f'mode must be one of {", ".join(MODES)}')
     spec = controller_spec(cfg.controller)
     peers = {'use_sim_time': True, 'lookahead': lookahead(cfg, spec)}
-    priority = {'realtime_priority': peer_priority(cfg)} if peer_priority(cfg) else {}
+    priority = peer_scheduling(cfg)          # the catenary's
     nodes = []
     recording = recording_path(cfg)
     if recording:
@@ -247,7 +275,7 @@ def node_graph(cfg: RunConfig) -> list:
     if spec is not None:
         parameters = dict(peers) if spec.clock_driven else {'use_sim_time': True}
         if spec.realtime_priority:
-            parameters.update(priority)
+            parameters.update(peer_scheduling(cfg, spec))
         parameters.update(spec.parameters(cfg))
         parameters.update(cfg.controller_parameters)
         nodes.append(NodeSpec(spec.name, spec.package, spec.executable, parameters))

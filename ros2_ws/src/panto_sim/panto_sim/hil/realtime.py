@@ -1,10 +1,19 @@
-"""Realtime set-up of a process: every thread SCHED_FIFO, memory locked (ROS-free).
+"""Realtime set-up of a process: every thread SCHED_FIFO, memory locked, or every thread at a
+nice value (ROS-free).
 
 ``os.sched_setscheduler(0, ...)`` changes only the calling thread; the threads that feed the
 step (the DDS receive and event threads, created with the node) would stay at normal
 priority and be starved by CPU-bound neighbours: a priority inversion that shows as stalls
 of tens of milliseconds.  So every thread of the process gets the priority, and
 ``mlockall`` keeps page faults out of the paced loop.
+
+SCHED_FIFO is a budget. A core whose SCHED_FIFO threads leave its normal tasks less than
+50 ms of a second gives them 50 ms at once (the kernel's fair server; RT throttling at
+``sched_rt_runtime_us`` = 950000 likewise): every realtime thread on that core stops for
+~50 ms. The kernel places SCHED_FIFO threads by priority, not by load, so the realtime
+processes of a run must take well under the machine's cores. A node that publishes ahead
+of the clock by more than such a stop (the feedforward's lookahead) therefore runs at normal
+scheduling with a negative nice value (:func:`make_nice`) instead.
 """
 
 from __future__ import annotations
@@ -51,6 +60,29 @@ def realtime_setup(priority: int) -> tuple:
     if problems:
         return 'warn', f'realtime set-up incomplete: {"; ".join(problems)}'
     return 'info', f'SCHED_FIFO priority {priority} for every thread, memory locked'
+
+
+def make_nice(nice: int) -> list:
+    """Normal scheduling with nice value ``nice`` for every thread (on Linux a nice value is
+    a thread's: ``setpriority`` on each thread id); returns what could not be done.
+
+    Negative values need root or CAP_SYS_NICE.
+    """
+    problems = []
+    for tid in thread_ids():
+        try:
+            os.setpriority(os.PRIO_PROCESS, tid, nice)
+        except OSError as exc:
+            problems.append(f'thread {tid}: nice {nice}: {exc.strerror}')
+    return problems
+
+
+def nice_setup(nice: int) -> tuple:
+    """:func:`make_nice` and its report: ('info' or 'warn', one line) to log."""
+    problems = make_nice(nice)
+    if problems:
+        return 'warn', f'nice {nice} not set: {problems[0]}'
+    return 'info', f'normal scheduling at nice {nice} for every thread'
 
 
 def pace(io, deadline: float, margin: float) -> None:

@@ -148,6 +148,13 @@ PEER_PRIORITY = Setting('realtime_priority', 0, 'SCHED_FIFO priority of every th
                         'node (1-99; needs CAP_SYS_NICE; 0 = normal scheduling); a realtime '
                         'panto run gives the nodes that feed the plant the simulator\'s '
                         'priority minus 1', '-', int_range=(0, 99))
+#: The setting of the nodes that publish ahead of the clock: normal scheduling, but a larger
+#: share of a busy core than CPU-bound neighbours (hil/realtime.py: SCHED_FIFO is a budget).
+PEER_NICE = Setting('nice', 0, 'nice value of every thread of this node under normal '
+                    'scheduling (negative needs CAP_SYS_NICE; ignored with a '
+                    'realtime_priority); a realtime panto run on the elastic line gives a '
+                    'feedforward -10 instead of a SCHED_FIFO priority', '-',
+                    int_range=(-20, 19))
 #: Settings that may change while running (all others are read-only).
 RUNTIME_SETTINGS = tuple(s.name for s in PLANT_SETTINGS if not s.read_only)
 
