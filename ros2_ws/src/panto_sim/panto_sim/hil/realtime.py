@@ -33,18 +33,25 @@ def thread_ids() -> list:
         return [0]
 
 
+def each_thread(apply, what: str) -> list:
+    """``apply(tid)`` for every thread of this process; the failures, one line each."""
+    problems = []
+    for tid in thread_ids():
+        try:
+            apply(tid)
+        except OSError as exc:
+            problems.append(f'thread {tid}: {what}: {exc.strerror}')
+    return problems
+
+
 def make_realtime(priority: int) -> list:
     """SCHED_FIFO ``priority`` for every thread, memory locked; returns what could not be done.
 
     Needs root or CAP_SYS_NICE (and CAP_IPC_LOCK or a large RLIMIT_MEMLOCK for mlockall).
     """
-    problems = []
     param = os.sched_param(priority)
-    for tid in thread_ids():
-        try:
-            os.sched_setscheduler(tid, os.SCHED_FIFO, param)
-        except OSError as exc:
-            problems.append(f'thread {tid}: SCHED_FIFO {priority}: {exc.strerror}')
+    problems = each_thread(lambda tid: os.sched_setscheduler(tid, os.SCHED_FIFO, param),
+                           f'SCHED_FIFO {priority}')
     try:
         libc = ctypes.CDLL(None, use_errno=True)
         if libc.mlockall(MCL_CURRENT | MCL_FUTURE) != 0:
@@ -54,27 +61,21 @@ def make_realtime(priority: int) -> list:
     return problems
 
 
-def realtime_setup(priority: int) -> tuple:
-    """:func:`make_realtime` and its report: ('info' or 'warn', one line) to log."""
-    problems = make_realtime(priority)
-    if problems:
-        return 'warn', f'realtime set-up incomplete: {"; ".join(problems)}'
-    return 'info', f'SCHED_FIFO priority {priority} for every thread, memory locked'
-
-
 def make_nice(nice: int) -> list:
     """Normal scheduling with nice value ``nice`` for every thread (on Linux a nice value is
     a thread's: ``setpriority`` on each thread id); returns what could not be done.
 
     Negative values need root or CAP_SYS_NICE.
     """
-    problems = []
-    for tid in thread_ids():
-        try:
-            os.setpriority(os.PRIO_PROCESS, tid, nice)
-        except OSError as exc:
-            problems.append(f'thread {tid}: nice {nice}: {exc.strerror}')
-    return problems
+    return each_thread(lambda tid: os.setpriority(os.PRIO_PROCESS, tid, nice), f'nice {nice}')
+
+
+def realtime_setup(priority: int) -> tuple:
+    """:func:`make_realtime` and its report: ('info' or 'warn', one line) to log."""
+    problems = make_realtime(priority)
+    if problems:
+        return 'warn', f'realtime set-up incomplete: {"; ".join(problems)}'
+    return 'info', f'SCHED_FIFO priority {priority} for every thread, memory locked'
 
 
 def nice_setup(nice: int) -> tuple:
