@@ -52,7 +52,7 @@ from panto_sim.model.uplift import UpliftInput, UpliftParameters
 DISCOVERY_SETTLE = 0.5
 #: Lockstep: re-publish the tick of a step whose support has not come after this long [s].
 RETRIGGER = 0.1
-#: Realtime: wait through the executor until this long before a deadline, then sleep [s].
+#: Realtime: sleep through the executor until this long before a deadline, then spin [s].
 SPIN_MARGIN = 0.0003
 DIAGNOSTICS_PERIOD = 1.0  # [s] wall clock
 #: Realtime, elastic line: a late prediction is rolled forward at most this far [s]

@@ -87,19 +87,13 @@ def nice_setup(nice: int) -> tuple:
 
 
 def pace(io, deadline: float, margin: float) -> None:
-    """Process input callbacks (``io.spin_once``) until ``margin`` [s] before the wall-clock
-    ``deadline`` (perf_counter [s]), sleep the rest, then deliver what came meanwhile.
-
-    The executor's waits wake late; a sleep of a SCHED_FIFO thread wakes 10-60 us late
-    here, and spinning through the margin instead would take a third of a core at 1 kHz
-    from the realtime budget (module docstring).
-    """
+    """Process input callbacks (``io.spin_once``) until the wall-clock ``deadline``
+    (perf_counter [s]); the last ``margin`` [s] spins without sleeping."""
     while True:
         remaining = deadline - time.perf_counter()
-        if remaining <= margin:
-            break
-        io.spin_once(min(remaining - margin, 0.05))   # capped: signals are handled between
-    remaining = deadline - time.perf_counter()
-    if remaining > 0:
-        time.sleep(remaining)
-    io.spin_once(0.0)
+        if remaining <= 0:
+            return
+        if remaining > margin:               # capped: signals are handled between calls
+            io.spin_once(min(remaining - margin, 0.05))
+        else:
+            io.spin_once(0.0)
