@@ -205,7 +205,7 @@ class LaggingLine:
     def input_publishers(self, what):
         return ['/catenary'] if what == 'contact' else []
 
-    def interface_problems(self):
+    def interface_problems(self, refresh):
         return []
 
     def state_subscribers(self):

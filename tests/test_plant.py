@@ -121,7 +121,7 @@ class FakeIO:
     def publish_run_info(self, info):
         self.run_info = info
 
-    def interface_problems(self):
+    def interface_problems(self, refresh):
         return list(self.problems)
 
     def input_publishers(self, what):

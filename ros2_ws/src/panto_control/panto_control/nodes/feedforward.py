@@ -21,7 +21,13 @@ from rosgraph_msgs.msg import Clock
 from panto_control.ocp.files import reference_feedforward_file
 from panto_msgs.msg import ActuatorCommand
 from panto_sim.formats.feedforward import read_feedforward
-from panto_sim.hil.settings import PEER_NICE, PEER_PRIORITY, NodeParameters, Setting
+from panto_sim.hil.settings import (
+    PEER_MIDDLEWARE,
+    PEER_NICE,
+    PEER_PRIORITY,
+    NodeParameters,
+    Setting,
+)
 from panto_sim.hil.steps import TickFollower, stamp_of_step
 from panto_sim.model.params import PantographParameters
 from panto_sim.ros.node_main import apply_realtime_priority, run_node
@@ -34,7 +40,7 @@ PARAMETERS = NodeParameters('feedforward', (
             'feedforward_reference.csv)', 'path'),
     Setting('lookahead', 10, 'steps published ahead of the simulation clock', '-',
             int_range=(0, 1000)),
-    PEER_PRIORITY, PEER_NICE), model=('dt', 'duration'),
+    PEER_PRIORITY, PEER_NICE, PEER_MIDDLEWARE), model=('dt', 'duration'),
     summary='plays a feedforward file u(t) into the plant, driven by /clock')
 
 
@@ -59,7 +65,8 @@ class FeedforwardNode(Node):
         self.get_logger().info(f'feedforward {self.path}: {self.feedforward.steps} steps of '
                                f'{self.feedforward.dt:g} s, each held over '
                                f'{self.feedforward.substeps(self.dt)} simulator steps')
-        apply_realtime_priority(self, values[PEER_PRIORITY.name], values[PEER_NICE.name])
+        apply_realtime_priority(self, values[PEER_PRIORITY.name], values[PEER_NICE.name],
+                                values[PEER_MIDDLEWARE.name])
 
     def _on_clock(self, msg: Clock):
         command = self._command       # reused: publish serializes a copy

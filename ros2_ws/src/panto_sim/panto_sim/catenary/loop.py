@@ -136,18 +136,25 @@ class LineFeed:
             pass
 
     def warm_up(self) -> None:
-        """Load the compiled kernels of a step, its prediction and the next one's map (their
-        first calls cost ~15 ms): one step with F = 0 from the current state, undone (the
-        line's state and this feed's outputs are as before, bit for bit)."""
+        """Load the compiled kernels of a step, its support sample, its prediction and the
+        next one's map (their first calls cost 3-15 ms each): a step with F = 0 from the
+        current state with every dropper as it is, and one with a dropper slack (the
+        slack-set path), both undone (the line's state and this feed's outputs are as
+        before, bit for bit)."""
         line = self.line
         state = line.save()
-        line.advance(0.0)
-        line.predict()
-        if self.pipelined:                 # both ways of forming the map
-            self._add_next_map(Prediction(line.k, 0.0, 0.0, np.zeros(6), 0.0, np.zeros(0)))
-            self._scratch.restore(line.trial_state(0.0))
-            self._scratch.predict()
-        line.restore(state)
+        self._support_sample(self.current, 0.0)
+        for slack_one in (False, True):
+            if slack_one and line.slack.size:
+                line.slack[0] = not line.slack[0]
+            line.advance(0.0)
+            line.predict()
+            if self.pipelined:                 # both ways of forming the map
+                self._add_next_map(Prediction(line.k, 0.0, 0.0, np.zeros(6), 0.0,
+                                              np.zeros(0)))
+                self._scratch.restore(line.trial_state(0.0))
+                self._scratch.predict()
+            line.restore(state)
 
     def pipeline(self) -> None:
         """Give this and every further prediction the map of the next one."""
@@ -158,15 +165,19 @@ class LineFeed:
     def advance(self, force: float):
         """F_{k+1}: (support sample of step k, prediction of step k+1); the wires' shape of
         step k+1 is :meth:`shape` when :meth:`shape_due`."""
-        previous, dt = self.current, self.line.dt
-        s3, sd3 = np.empty(3), np.empty(3)
-        hermite_stages(previous.vector, float(force), dt, s3, sd3)
-        s_ddot = 6.0 * (s3[2] - s3[0]) / dt ** 2 - (4.0 * sd3[0] + 2.0 * sd3[2]) / dt
-        support = SupportSample(previous.step, s3, sd3, float(s_ddot))
+        support = self._support_sample(self.current, force)
         self.line.advance(float(force))
         self.force = float(force)
         self.current = self._predict()
         return support, self.current
+
+    def _support_sample(self, previous, force) -> SupportSample:
+        """The stage values of the step from ``previous`` with ``force`` (Hermite)."""
+        dt = self.line.dt
+        s3, sd3 = np.empty(3), np.empty(3)
+        hermite_stages(previous.vector, float(force), dt, s3, sd3)
+        s_ddot = 6.0 * (s3[2] - s3[0]) / dt ** 2 - (4.0 * sd3[0] + 2.0 * sd3[2]) / dt
+        return SupportSample(previous.step, s3, sd3, float(s_ddot))
 
     def shape_due(self) -> bool:
         return self.shape_every > 0 and self.line.k % self.shape_every == 0

@@ -83,9 +83,10 @@ class ControllerSpec:
     ``realtime_priority``: the node takes the ``realtime_priority`` setting
     (:data:`panto_sim.hil.settings.PEER_PRIORITY`), so a realtime run can give it one.
     ``publishes_ahead``: none of its commands answers the plant, all go out ``lookahead``
-    steps ahead of the clock (a file played back); it takes the ``nice`` setting
-    (:data:`~panto_sim.hil.settings.PEER_NICE`) and :func:`peer_scheduling` may give it
-    that instead of SCHED_FIFO.
+    steps ahead of the clock (a file played back); it takes the ``nice`` and
+    ``middleware_priority`` settings (:data:`~panto_sim.hil.settings.PEER_NICE`,
+    :data:`~panto_sim.hil.settings.PEER_MIDDLEWARE`) and :func:`peer_scheduling` may give it
+    those instead of SCHED_FIFO for every thread.
     No ``executable``: a controller of the offline closed loop only. ``loop``: its adapter
     to the offline closed loop (a type of the control package, opaque here), or None.
     """
@@ -231,14 +232,15 @@ def peer_scheduling(cfg: RunConfig, spec: ControllerSpec | None = None) -> dict:
     stops them for ~50 ms). On the elastic line the catenary is in the step's loop and, with
     the simulator, takes over a core of realtime time at 1 kHz; there a controller that
     ``publishes_ahead`` (50 steps in a realtime run, more than such a stop) gets
-    {'nice': AHEAD_NICE} instead: a larger share of a busy core than CPU-bound neighbours,
-    outside the budget.
+    {'nice': AHEAD_NICE, 'middleware_priority': :func:`peer_priority`} instead: its own
+    thread a larger share of a busy core than CPU-bound neighbours, outside the budget; its
+    DDS threads, which hold the locks the realtime writers to it take, SCHED_FIFO.
     """
     priority = peer_priority(cfg)
     if not priority:
         return {}
     if spec is not None and spec.publishes_ahead and cfg.catenary != 'eq1':
-        return {'nice': AHEAD_NICE}
+        return {'nice': AHEAD_NICE, 'middleware_priority': priority}
     return {'realtime_priority': priority}
 
 

@@ -15,12 +15,12 @@ F_{k+1} solved within the step and published at once (the catenary advances with
 Realtime runs are pipelined by one step: unless the line's own prediction of step k (k >= 1)
 is already there, it is formed here from F_k and the affine map of it the catenary sent with
 its prediction of step k-1 (``/catenary/contact_map``), so the catenary has a whole step to
-answer F_k. With neither in time the step waits up to half its ``deadline_tolerance`` for
-them; then, unless ``timeout_policy`` is ``stop`` (which waits), the prediction is rolled
-forward from the newest exact one the catenary sent and the forces this loop sent since
-(:func:`roll_forward`, counted as extrapolated; at most ROLL_FORWARD_LIMIT ahead of the line,
-beyond which the step waits): a realtime run keeps its pace through a short stall of the
-catenary, as it holds a late support sample of eq. (1).
+answer F_k. With neither there at the step's deadline, unless ``timeout_policy`` is
+``stop`` (which waits), the prediction is rolled forward from the newest exact one the
+catenary sent and the forces this loop sent since (:func:`roll_forward`, counted as
+extrapolated; at most ROLL_FORWARD_LIMIT ahead of the line, beyond which the step waits):
+a realtime run keeps its pace through a short stall of the catenary, as it holds a late
+support sample of eq. (1).
 
 ``lockstep`` waits for the inputs of every step (deterministic); ``realtime`` paces the steps
 to the wall clock and uses the newest inputs (zero-order hold).  A missing input is handled
@@ -81,7 +81,8 @@ class PlantIO(Protocol):
     def publish_run_info(self, info: dict) -> None: ...
     def input_publishers(self, what: str) -> list: ...  # node names; 'support', 'command',
     #                                                     'uplift'
-    def interface_problems(self) -> list: ...   # one line per incompatible type on a topic
+    def interface_problems(self, refresh: bool) -> list: ...   # one line per incompatible
+    #                    type seen on a topic; refresh: ask the whole graph now (1-2 ms)
     def state_subscribers(self) -> int: ...
     def recorders_ready(self) -> bool: ...       # every recorder's readers have matched
     def hold(self, k: int) -> None: ...          # lockstep: wait while a recorder is behind
@@ -145,7 +146,6 @@ class Plant:
         self._newest_map = (-1, None)     # realtime: newest map (step k, (offset, slope))
         self._extrapolated = {}           # realtime: s_k of the extrapolated predictions
         self._sent_forces = np.zeros(self.steps + 2)   # F_k as published, by step
-        self._deadline = 0.0              # realtime: wall deadline of the step in progress
         self._support = self._prediction = None   # the inputs of the step in progress
         self._force = 0.0                 # F_k of the step in progress
         self.stats = RunStats(dt=self.dt)
@@ -328,13 +328,13 @@ class Plant:
         return value[0]
 
     def _late_prediction(self, k):
-        """Realtime, neither the line's p_k nor the map for it in time: wait up to half the
-        deadline tolerance after the step's deadline (SPIN_MARGIN at least), then
-        :meth:`extrapolated_prediction` (None: nothing to roll forward from yet)."""
-        wait = self._deadline + 0.5 * self.settings.deadline_tolerance - time.perf_counter()
-        # a late step is not paced: it still delivers what came (SPIN_MARGIN at least)
-        if self.spin_until(lambda: self.predictions.has(k) or self.next_maps.has(k - 1),
-                           max(wait, SPIN_MARGIN)):
+        """Realtime, neither the line's p_k nor the map for it by the step's deadline (the
+        pacing delivered every input until then): what has come since (one spin without
+        waiting), else :meth:`extrapolated_prediction` (None: nothing to roll forward from
+        yet). A wait would not pay: the map is a step ahead, so a late one is a stalled
+        catenary, and waiting spends the slack a late step needs to catch up."""
+        self.io.spin_once(0.0)
+        if self.predictions.has(k) or self.next_maps.has(k - 1):
             self.stats.predictions_waited += 1
             return self.pipelined_prediction(k)
         return self.extrapolated_prediction(k)
@@ -463,9 +463,10 @@ class Plant:
                                             f'publishes on this ROS domain')
         return True
 
-    def check_interfaces(self) -> None:
-        """Note incompatible types on the run's topics (the graph; each line once)."""
-        for line in self.io.interface_problems():
+    def check_interfaces(self, refresh: bool = False) -> None:
+        """Note incompatible types on the run's topics (each line once): as the transport
+        has seen them (its graph watch, one topic at a time), or the whole graph asked now."""
+        for line in self.io.interface_problems(refresh):
             if line not in self.interface_problems:
                 self.interface_problems.append(line)
         if self.interface_problems:
@@ -523,7 +524,7 @@ class Plant:
         end = time.monotonic() + self.discovery_settle
         while time.monotonic() < end:
             self.io.spin_once(0.05)
-        self.check_interfaces()
+        self.check_interfaces(refresh=True)
 
     def prime(self) -> bool:
         """Realtime, before the clock starts: t_0 out, support_0 in, F_0 out, u_0 in.
@@ -605,7 +606,7 @@ class Plant:
     def _finish(self, k, code, message, level, log_level, text) -> int:
         """Log the end of the run and publish its last status: the run's summary."""
         st = self.stats
-        self.check_interfaces()
+        self.check_interfaces(refresh=True)
         if level is None:        # complete; degraded if it lost inputs, however late
             missed = st.commands_missed or st.support_missed or self.uplift_missed
             level = WARN if missed or self.interface_problems else OK
@@ -643,7 +644,6 @@ class Plant:
                 anchor_step = k
             pace_factor = settings.real_time_factor
             deadline = anchor_wall + (k - anchor_step) * self.dt / pace_factor
-            self._deadline = deadline
             if realtime:
                 self.pace(deadline)
             else:

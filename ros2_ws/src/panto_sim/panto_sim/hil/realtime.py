@@ -12,14 +12,23 @@ SCHED_FIFO is a budget. A core whose SCHED_FIFO threads leave its normal tasks l
 ``sched_rt_runtime_us`` = 950000 likewise): every realtime thread on that core stops for
 ~50 ms. The kernel places SCHED_FIFO threads by priority, not by load, so the realtime
 processes of a run must take well under the machine's cores. A node that publishes ahead
-of the clock by more than such a stop (the feedforward's lookahead) therefore runs at normal
-scheduling with a negative nice value (:func:`make_nice`) instead.
+of the clock by more than such a stop (the feedforward's lookahead) therefore runs its own
+thread at normal scheduling with a negative nice value (:func:`make_nice`).
+
+Its middleware threads stay SCHED_FIFO (:func:`make_middleware_realtime`): Fast DDS's
+shared-memory transport guards each participant's receive port with an interprocess mutex
+without priority inheritance, taken by every writer to that participant and by its receive
+thread. A receive thread at normal scheduling, preempted by a CPU-bound process while it
+holds the mutex, stops every realtime writer to it (measured: the simulator blocked 2-6 ms
+in publishing /clock, the feedforward's receive thread runnable but not running). The
+middleware's threads take little CPU, so SCHED_FIFO for them costs no budget.
 """
 
 from __future__ import annotations
 
 import ctypes
 import os
+import threading
 import time
 
 MCL_CURRENT, MCL_FUTURE = 1, 2
@@ -50,15 +59,34 @@ def make_realtime(priority: int) -> list:
     Needs root or CAP_SYS_NICE (and CAP_IPC_LOCK or a large RLIMIT_MEMLOCK for mlockall).
     """
     param = os.sched_param(priority)
-    problems = each_thread(lambda tid: os.sched_setscheduler(tid, os.SCHED_FIFO, param),
-                           f'SCHED_FIFO {priority}')
+    return each_thread(lambda tid: os.sched_setscheduler(tid, os.SCHED_FIFO, param),
+                       f'SCHED_FIFO {priority}') + lock_memory()
+
+
+def make_middleware_realtime(priority: int, nice: int) -> list:
+    """SCHED_FIFO ``priority`` for every thread but the calling one (the middleware's: DDS
+    receive, event and watchdog threads, created with the ROS context), memory locked; the
+    calling thread (the node's: its executor and callbacks, and the threads it starts later)
+    at normal scheduling with nice value ``nice``. Returns what could not be done."""
+    own, param = threading.get_native_id(), os.sched_param(priority)
+
+    def apply(tid):
+        if tid == own:
+            os.setpriority(os.PRIO_PROCESS, tid, nice)
+        else:
+            os.sched_setscheduler(tid, os.SCHED_FIFO, param)
+    return each_thread(apply, f'SCHED_FIFO {priority} or nice {nice}') + lock_memory()
+
+
+def lock_memory() -> list:
+    """``mlockall`` (current and future pages); what could not be done, one line."""
     try:
         libc = ctypes.CDLL(None, use_errno=True)
         if libc.mlockall(MCL_CURRENT | MCL_FUTURE) != 0:
-            problems.append(f'mlockall: {os.strerror(ctypes.get_errno())}')
+            return [f'mlockall: {os.strerror(ctypes.get_errno())}']
     except (OSError, AttributeError) as exc:
-        problems.append(f'mlockall: {exc}')
-    return problems
+        return [f'mlockall: {exc}']
+    return []
 
 
 def make_nice(nice: int) -> list:
@@ -76,6 +104,15 @@ def realtime_setup(priority: int) -> tuple:
     if problems:
         return 'warn', f'realtime set-up incomplete: {"; ".join(problems)}'
     return 'info', f'SCHED_FIFO priority {priority} for every thread, memory locked'
+
+
+def middleware_setup(priority: int, nice: int) -> tuple:
+    """:func:`make_middleware_realtime` and its report: ('info' or 'warn', one line) to log."""
+    problems = make_middleware_realtime(priority, nice)
+    if problems:
+        return 'warn', f'realtime set-up incomplete: {"; ".join(problems)}'
+    return 'info', (f'SCHED_FIFO priority {priority} for the middleware\'s threads, normal '
+                    f'scheduling at nice {nice} for the node\'s thread, memory locked')
 
 
 def nice_setup(nice: int) -> tuple:

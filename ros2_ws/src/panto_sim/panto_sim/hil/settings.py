@@ -148,13 +148,22 @@ PEER_PRIORITY = Setting('realtime_priority', 0, 'SCHED_FIFO priority of every th
                         'node (1-99; needs CAP_SYS_NICE; 0 = normal scheduling); a realtime '
                         'panto run gives the nodes that feed the plant the simulator\'s '
                         'priority minus 1', '-', int_range=(0, 99))
-#: The setting of the nodes that publish ahead of the clock: normal scheduling, but a larger
-#: share of a busy core than CPU-bound neighbours (hil/realtime.py: SCHED_FIFO is a budget).
-PEER_NICE = Setting('nice', 0, 'nice value of every thread of this node under normal '
-                    'scheduling (negative needs CAP_SYS_NICE; ignored with a '
-                    'realtime_priority); a realtime panto run on the elastic line gives a '
-                    'feedforward -10 instead of a SCHED_FIFO priority', '-',
-                    int_range=(-20, 19))
+#: The settings of the nodes that publish ahead of the clock: their own thread at normal
+#: scheduling, but a larger share of a busy core than CPU-bound neighbours, and their
+#: middleware's threads SCHED_FIFO (hil/realtime.py: SCHED_FIFO is a budget; the shared-memory
+#: transport's port mutex has no priority inheritance).
+PEER_NICE = Setting('nice', 0, 'nice value of this node\'s threads under normal scheduling '
+                    '(with a middleware_priority its own thread\'s; negative needs '
+                    'CAP_SYS_NICE; ignored with a realtime_priority); a realtime panto run on '
+                    'the elastic line gives a feedforward -10 instead of a SCHED_FIFO '
+                    'priority', '-', int_range=(-20, 19))
+PEER_MIDDLEWARE = Setting('middleware_priority', 0, 'SCHED_FIFO priority of the middleware\'s '
+                          'threads (DDS receive, event and watchdog threads) while the node\'s '
+                          'own thread keeps normal scheduling at its nice value (1-99; needs '
+                          'CAP_SYS_NICE; 0 = as the node\'s thread; ignored with a '
+                          'realtime_priority); a realtime panto run on the elastic line gives '
+                          'a feedforward the simulator\'s priority minus 1', '-',
+                          int_range=(0, 99))
 #: Settings that may change while running (all others are read-only).
 RUNTIME_SETTINGS = tuple(s.name for s in PLANT_SETTINGS if not s.read_only)
 

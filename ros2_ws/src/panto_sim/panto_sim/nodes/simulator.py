@@ -147,10 +147,11 @@ class SimulatorNode(Node):
         return [f'{i.node_namespace.rstrip("/")}/{i.node_name}'
                 for i in self.get_publishers_info_by_topic(INPUT_TOPICS[what])]
 
-    def interface_problems(self):
+    def interface_problems(self, refresh):
         if self.interface_watch is None:
             return []
-        self.interface_watch.check()
+        if refresh:
+            self.interface_watch.check()
         return self.interface_watch.lines
 
     def hold(self, k):

@@ -27,7 +27,7 @@ from panto_sim.topics import TYPES
 
 #: Text every report line starts with (``panto run`` collects these lines from the logs).
 MARK = 'incompatible type on '
-#: Graph check period of :func:`watch` [s].
+#: Graph check period of :func:`watch` [s]: every topic is asked once in it.
 CHECK_PERIOD = 1.0
 #: Node names the graph gives endpoints of participants that are no ROS 2 node.
 _NO_NODE = ('', '_NODE_NAME_UNKNOWN_', '_CREATED_BY_BARE_DDS_APP_')
@@ -108,11 +108,14 @@ class InterfaceWatch:
         self.log = log
         self.lines = []               # every report line so far, in order
         self._seen = set()
+        self._order = list(self.topics)
+        self._next = 0
 
-    def check(self) -> list:
-        """Ask the graph; returns the new report lines (and logs each as a warning)."""
+    def check(self, topics=None) -> list:
+        """Ask the graph about ``topics`` (default: all of them); returns the new report
+        lines (and logs each as a warning)."""
         new = []
-        for endpoint in graph_endpoints(self.node, self.topics):
+        for endpoint in graph_endpoints(self.node, self.topics if topics is None else topics):
             expected = self.topics[endpoint.topic]
             line = mismatch(endpoint, expected, installed_hash(expected))
             key = (endpoint.gid, line)
@@ -126,10 +129,18 @@ class InterfaceWatch:
                     self.node.get_logger().warning(line)
         return new
 
+    def check_next(self) -> list:
+        """:meth:`check` of the next topic in turn (one per call)."""
+        topic = self._order[self._next]
+        self._next = (self._next + 1) % len(self._order)
+        return self.check((topic,))
+
 
 def watch(node, topics=None, period: float = CHECK_PERIOD) -> InterfaceWatch:
-    """Check ``node``'s graph for incompatible types now and every ``period`` s (a timer)."""
+    """Check ``node``'s graph for incompatible types now and every topic again once per
+    ``period`` s: a timer asks about one topic at a time (the whole graph takes 1-2 ms with
+    a run's endpoints, longer than the slack of a 1 kHz paced step; one topic is a tenth)."""
     interface_watch = InterfaceWatch(node, topics)
     interface_watch.check()
-    node.create_timer(period, interface_watch.check)
+    node.create_timer(period / len(interface_watch.topics), interface_watch.check_next)
     return interface_watch

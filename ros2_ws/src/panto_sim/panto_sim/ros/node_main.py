@@ -26,7 +26,7 @@ from rclpy.duration import Duration
 from rclpy.executors import ExternalShutdownException
 from rclpy.experimental import EventsExecutor
 
-from panto_sim.hil.realtime import nice_setup, realtime_setup
+from panto_sim.hil.realtime import middleware_setup, nice_setup, realtime_setup
 from panto_sim.ros.interfaces import watch
 
 #: Wall time a node waits at exit for its subscribers' acknowledgments, in all [s].
@@ -121,17 +121,23 @@ def _subscribers(node, topic: str) -> str:
     return ', '.join(sorted({i.node_name for i in infos})) or 'none left'
 
 
-def apply_realtime_priority(node, priority: int, nice: int = 0) -> None:
-    """Give every thread of the node's process SCHED_FIFO ``priority`` if above 0, else the
-    nice value ``nice`` if not 0.
+def apply_realtime_priority(node, priority: int, nice: int = 0,
+                            middleware_priority: int = 0) -> None:
+    """Give every thread of the node's process SCHED_FIFO ``priority`` if above 0; else the
+    middleware's threads SCHED_FIFO ``middleware_priority`` and the calling (node's) thread
+    the nice value ``nice`` if ``middleware_priority`` is above 0; else every thread the nice
+    value ``nice`` if not 0.
 
-    The values of the node's ``realtime_priority`` and ``nice`` (:data:`panto_sim.hil.
-    settings.PEER_PRIORITY`, :data:`~panto_sim.hil.settings.PEER_NICE`); with SCHED_FIFO
-    memory is locked too (:func:`panto_sim.hil.realtime.make_realtime`; threads created
-    later inherit the policy and the nice value). What could not be done is one warning.
+    The values of the node's ``realtime_priority``, ``nice`` and ``middleware_priority``
+    (:data:`panto_sim.hil.settings.PEER_PRIORITY`, :data:`~panto_sim.hil.settings.PEER_NICE`,
+    :data:`~panto_sim.hil.settings.PEER_MIDDLEWARE`); with SCHED_FIFO memory is locked too
+    (:mod:`panto_sim.hil.realtime`; threads created later inherit their creator's policy and
+    nice value). What could not be done is one warning.
     """
     if priority > 0:
         level, text = realtime_setup(priority)
+    elif middleware_priority > 0:
+        level, text = middleware_setup(middleware_priority, nice)
     elif nice != 0:
         level, text = nice_setup(nice)
     else:
