@@ -431,3 +431,46 @@ def test_array_backed_float64_fields_serialize_like_lists():
         for name, row in zip(('x', 'contact_wire', 'messenger_wire'), values):
             assert np.array_equal(np.array(getattr(back, name)), row), name
     assert float64_sequence(np.arange(3, dtype=np.int64)).tolist() == [0.0, 1.0, 2.0]
+
+
+#: In a fresh process: a pipelined feed on the line sys.argv[1], warmed up, then steps with an
+#: uplift force that slackens droppers; prints the compiled kernels' signature counts after
+#: the warm-up and after the steps, and the most droppers slack at once.
+FIRST_CALLS = r'''
+import json, sys
+import numba
+from panto_sim.catenary import coupling, kernels
+from panto_sim.catenary.description import load_catenary
+from panto_sim.catenary.line import ElasticLine
+from panto_sim.catenary.loop import LineFeed
+
+def signatures():
+    return {f'{m.__name__}.{n}': len(d.signatures) for m in (kernels, coupling)
+            for n, d in vars(m).items() if isinstance(d, numba.core.dispatcher.Dispatcher)}
+
+feed = LineFeed(ElasticLine(load_catenary(sys.argv[1]), 1e-3), 20, pipelined=True)
+feed.warm_up()
+warm, slack = signatures(), 0
+for k in range(400):
+    feed.advance(10.0 * min(k + 1, 250))          # ramp to 2.5 kN, pressing the wire up
+    if feed.shape_due():
+        feed.shape()
+    slack = max(slack, int(feed.line.slack.sum()))
+print(json.dumps({'warm': warm, 'after': signatures(), 'slack': slack}))
+'''
+
+
+def test_the_warm_up_loads_every_kernel_the_steps_call(short_line):
+    """A kernel's first call loads it from numba's cache (3-15 ms: a realtime step missed):
+    after LineFeed.warm_up no step, slack droppers included, calls a kernel for the first
+    time. Counted by numba's own record of each kernel's compiled signatures."""
+    import json
+    import subprocess
+    import sys
+
+    out = subprocess.run([sys.executable, '-c', FIRST_CALLS, short_line], check=True,
+                         capture_output=True, text=True, timeout=600).stdout
+    found = json.loads(out)
+    assert found['slack'] >= 3                               # the slack-set path ran
+    assert found['after'] == found['warm']
+    assert sum(found['warm'].values()) >= 5                 # the kernels were seen

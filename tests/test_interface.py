@@ -17,7 +17,14 @@ import numpy as np
 import pytest
 from helpers import REPO
 
-from panto_sim.ros.interfaces import MARK, Endpoint, installed_hash, mismatch
+from panto_sim.ros.interfaces import (
+    MARK,
+    Endpoint,
+    InterfaceWatch,
+    installed_hash,
+    mismatch,
+    watch,
+)
 
 sys.path.insert(0, os.path.join(REPO, 'tests'))
 
@@ -85,6 +92,54 @@ def start_controller(spawn, tmp_path, steps, dt, variant='ok', subscribers=2):
                   '--steps', str(steps), '--dt', repr(dt), '--log', str(tmp_path / 'u.txt'),
                   '--variant', variant, '--subscribers', str(subscribers),
                   '--four-field-hash', four_field_hash()])
+
+
+class GraphNode:
+    """A node's graph queries, recorded: one publisher of another type on ``foreign``."""
+
+    def __init__(self, foreign):
+        self.foreign, self.asked, self.timers, self.warnings = foreign, [], [], []
+
+    def get_logger(self):
+        return self
+
+    def warning(self, line):
+        self.warnings.append(line)
+
+    def get_publishers_info_by_topic(self, topic):
+        self.asked.append(topic)
+        if topic != self.foreign:
+            return []
+        info = type('Info', (), dict(node_name='pi', node_namespace='/', endpoint_type=1,
+                                     topic_type='std_msgs/msg/Float64', endpoint_gid=b'1',
+                                     topic_type_hash='INVALID'))
+        return [info()]
+
+    def get_subscriptions_info_by_topic(self, topic):
+        return []
+
+    def create_timer(self, period, callback):
+        self.timers.append((period, callback))
+
+
+def test_the_graph_watch_asks_one_topic_per_call_and_every_topic_once_a_period():
+    """A whole-graph check takes 1-2 ms with a run's endpoints, more than a paced step's
+    slack: the watch's timer asks about one topic per call, each topic once per period, and
+    reports the foreign publisher on its topic's turn."""
+    node = GraphNode('/pantograph/command')
+    found = watch(node, period=1.0)
+    assert isinstance(found, InterfaceWatch) and len(node.timers) == 1
+    topics = list(found.topics)
+    assert node.asked == topics and len(found.lines) == 1      # the first check: all
+    period, callback = node.timers[0]
+    assert period == pytest.approx(1.0 / len(topics))
+    node.asked.clear()
+    for _ in range(2 * len(topics)):
+        callback()
+    assert node.asked == 2 * topics                           # one topic per call, in turn
+    assert found.lines[0].startswith(f'{MARK}/pantograph/command: publisher /pi uses '
+                                     f'std_msgs/msg/Float64')
+    assert found.lines == node.warnings                       # reported once
 
 
 def test_a_cyclone_dds_controller_of_the_documented_type_runs_bit_for_bit(spawn, tmp_path):

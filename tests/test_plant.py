@@ -86,6 +86,7 @@ class FakeIO:
         self.uplift_publisher = False
         self.on_spin = None                  # called at every spin (late inputs arrive)
         self.problems = []                   # what the graph check reports
+        self.refreshes = []                  # (step, refresh) of every graph check
 
     def sample(self, k):
         dt = self.params.dt
@@ -122,6 +123,7 @@ class FakeIO:
         self.run_info = info
 
     def interface_problems(self, refresh):
+        self.refreshes.append((self.plant.k, refresh))
         return list(self.problems)
 
     def input_publishers(self, what):
@@ -446,3 +448,16 @@ def test_an_incompatible_type_is_in_the_diagnostics_the_final_status_and_the_rep
     assert level == 1 and line in message                    # WARN, naming it
     assert values['incompatible_types'] == 1 and values['incompatible_type_0'] == line
     assert plant.input_report().endswith('; ' + line)
+
+
+def test_only_the_start_and_the_end_of_a_run_ask_the_whole_graph(params):
+    """A whole-graph check costs 1-2 ms, more than a paced step's slack: the diagnostics of
+    the loop take what the transport's watch has seen; the start (before step 0) and the
+    end (the final status) ask the whole graph."""
+    plant, io = make_plant(params.replace(duration=0.2))
+    assert plant.run() == 0
+    plant.diagnostics(plant.k)                               # as the loop does once a second
+    steps = plant.steps
+    assert io.refreshes[0] == (0, True) and (steps, True) in io.refreshes
+    assert io.refreshes[-1] == (steps, False)
+    assert [r for r in io.refreshes if r[1]] == [(0, True), (steps, True)]

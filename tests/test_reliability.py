@@ -279,37 +279,62 @@ def test_realtime_priority_reaches_every_thread_of_the_plant_and_its_feeders(
     finish(simulator, logs, timeout=60)
 
 
-def test_a_nice_value_reaches_every_thread_of_a_feeder(spawn, tmp_path, feedforward_1ms):
+@pytest.mark.parametrize('middleware_priority', [0, 3])
+def test_a_nice_value_reaches_the_threads_of_a_feeder(spawn, tmp_path, feedforward_1ms,
+                                                      middleware_priority):
     """A feedforward with ``nice`` -10: every thread (the DDS threads too) at normal
-    scheduling and nice -10, read from the kernel by thread id."""
+    scheduling and nice -10; with ``middleware_priority`` 3 its own thread (the process's
+    main thread, tid = pid) so, every Fast DDS thread (named ``dds.*``) SCHED_FIFO 3, and
+    any other thread one of the two (a thread inherits its creator's). Read from the kernel
+    by thread id."""
     try:
         os.setpriority(os.PRIO_PROCESS, 0, -1)
         os.setpriority(os.PRIO_PROCESS, 0, 0)
+        if middleware_priority:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(1))
+            os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
     except OSError:
-        pytest.skip('a negative nice value is not permitted here (needs CAP_SYS_NICE)')
+        pytest.skip('a negative nice value or SCHED_FIFO is not permitted here (needs '
+                    'CAP_SYS_NICE)')
     log = open(tmp_path / 'feedforward.log', 'w+', encoding='utf-8')
     node = spawn(node_cmd('panto_control', 'feedforward', feedforward_file=feedforward_1ms,
-                          dt=0.001, duration=5.0, nice=-10), stdout=log, stderr=log)
+                          dt=0.001, duration=5.0, nice=-10,
+                          middleware_priority=middleware_priority), stdout=log, stderr=log)
 
-    def nice_values():
-        found = set()
+    def scheduling():
+        """{thread id: (name, policy, nice value or SCHED_FIFO priority)}."""
+        found = {}
         for tid in os.listdir(f'/proc/{node.pid}/task'):
             try:
-                found.add((os.sched_getscheduler(int(tid)),
-                           os.getpriority(os.PRIO_PROCESS, int(tid))))
+                with open(f'/proc/{node.pid}/task/{tid}/comm', encoding='utf-8') as stream:
+                    name = stream.read().strip()
+                tid = int(tid)
+                policy = os.sched_getscheduler(tid)
+                found[tid] = (name, policy, os.sched_getparam(tid).sched_priority
+                              if policy == os.SCHED_FIFO else
+                              os.getpriority(os.PRIO_PROCESS, tid))
             except OSError:        # the thread ended meanwhile
                 pass
         return found
 
+    done = 'for the node\'s thread' if middleware_priority else 'nice -10 for every thread'
     deadline = time.monotonic() + 60
     while time.monotonic() < deadline and node.poll() is None:
         log.seek(0)
-        if 'nice -10 for every thread' in log.read():
+        if done in log.read():
             break
         time.sleep(0.05)
     log.seek(0)
     assert node.poll() is None, log.read()
-    assert nice_values() == {(os.SCHED_OTHER, -10)}, (nice_values(), log.read())
+    found = scheduling()
+    assert found.pop(node.pid)[1:] == (os.SCHED_OTHER, -10), log.read()
+    dds = {value[1:] for value in found.values() if value[0].startswith('dds.')}
+    rest = {value[1:] for value in found.values() if not value[0].startswith('dds.')}
+    if middleware_priority:
+        assert dds == {(os.SCHED_FIFO, middleware_priority)}, (found, log.read())
+        assert rest <= {(os.SCHED_FIFO, middleware_priority), (os.SCHED_OTHER, -10)}, found
+    else:
+        assert dds | rest == {(os.SCHED_OTHER, -10)}, (found, log.read())
     node.send_signal(signal.SIGINT)
     node.wait(timeout=30)
 

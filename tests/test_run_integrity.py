@@ -100,10 +100,11 @@ def test_a_prioritized_realtime_run_gives_the_nodes_that_feed_the_plant_a_lower_
 
 def test_on_the_elastic_line_a_feedforward_runs_at_a_nice_value_not_sched_fifo():
     """The elastic catenary is in the step's loop: SCHED_FIFO goes to it, the simulator and
-    a controller that answers the plant; the feedforward (50 steps ahead) gets nice -10."""
+    a controller that answers the plant; the feedforward (50 steps ahead) gets nice -10 for
+    its own thread and SCHED_FIFO P - 1 for its middleware's threads only."""
     from panto_sim.hil.graph import AHEAD_NICE
 
-    for name, expected in (('feedforward', {'nice': AHEAD_NICE}),
+    for name, expected in (('feedforward', {'nice': AHEAD_NICE, 'middleware_priority': 49}),
                            ('pid', {'realtime_priority': 49}),
                            ('mpc', {'realtime_priority': 49})):
         nodes = {n.name: n.parameters for n in node_graph(RunConfig(
@@ -111,11 +112,13 @@ def test_on_the_elastic_line_a_feedforward_runs_at_a_nice_value_not_sched_fifo()
             catenary='elastic'))}
         assert nodes['catenary']['realtime_priority'] == 49
         controller = nodes[name]
-        assert {key: controller[key] for key in ('nice', 'realtime_priority')
+        assert {key: controller[key] for key in ('nice', 'realtime_priority',
+                                                 'middleware_priority')
                 if key in controller} == expected, (name, controller)
     lockstep = node_graph(RunConfig(mode='lockstep', controller='feedforward',
                                     realtime_priority=50, catenary='elastic'))
-    assert all('nice' not in n.parameters for n in lockstep)
+    assert all('nice' not in n.parameters and 'middleware_priority' not in n.parameters
+               for n in lockstep)
 
 
 def test_a_domain_held_by_another_run_is_refused_with_one_line(tmp_path):
@@ -289,3 +292,44 @@ def test_the_mpc_gets_its_model_file_and_the_catenary_previews_its_horizon():
     assert catenary.parameters['lookahead'] == mpc.parameters['lookahead'] > horizon_steps
     assert mpc.parameters['model_params'] == os.path.abspath('model.yaml')
     assert 'model_params' not in simulator.parameters        # the plant keeps its own file
+
+
+#: Prints the thread count of every OpenBLAS library loaded after importing the modules given.
+BLAS_THREADS = r'''
+import ctypes, importlib, sys
+for module in sys.argv[1:]:
+    importlib.import_module(module)
+import numpy, scipy.linalg  # noqa: F401  (both bundle an OpenBLAS)
+NAMES = ('scipy_openblas_get_num_threads64_', 'scipy_openblas_get_num_threads',
+         'openblas_get_num_threads64_', 'openblas_get_num_threads')
+libraries = sorted({line.split()[-1] for line in open('/proc/self/maps')
+                    if 'openblas' in line.split()[-1]})
+counts = []
+for path in libraries:
+    library = ctypes.CDLL(path)
+    name = next(n for n in NAMES if hasattr(library, n))
+    counts.append(getattr(library, name)())
+print(*counts)
+'''
+
+
+def blas_threads(*modules):
+    """The thread counts of the OpenBLAS libraries of a fresh process that imports
+    ``modules`` first (OPENBLAS_NUM_THREADS not set by the environment)."""
+    env = {k: v for k, v in os.environ.items() if k != 'OPENBLAS_NUM_THREADS'}
+    out = subprocess.run([sys.executable, '-c', BLAS_THREADS, *modules], env=env, check=True,
+                         capture_output=True, text=True, timeout=120).stdout
+    return [int(n) for n in out.split()]
+
+
+def test_node_processes_run_blas_on_one_thread():
+    """An OpenBLAS pool thread spins ~0.1 s after a call, at the node's SCHED_FIFO priority
+    in a realtime run: the node packages limit BLAS to the calling thread before numpy
+    loads. Read from each OpenBLAS library the process loaded; without a node package the
+    same process gets a pool on a machine with more than one core."""
+    for module in ('panto_sim.nodes.catenary', 'panto_control.nodes.feedforward',
+                   'panto_sim.live.subscriber'):
+        counts = blas_threads(module)
+        assert len(counts) >= 2 and set(counts) == {1}, (module, counts)
+    if (os.cpu_count() or 1) > 1:
+        assert max(blas_threads()) > 1
