@@ -279,14 +279,15 @@ def test_realtime_priority_reaches_every_thread_of_the_plant_and_its_feeders(
     finish(simulator, logs, timeout=60)
 
 
-@pytest.mark.parametrize('middleware_priority', [0, 3])
-def test_a_nice_value_reaches_the_threads_of_a_feeder(spawn, tmp_path, feedforward_1ms,
-                                                      middleware_priority):
+@pytest.mark.parametrize('name, nice, middleware_priority',
+                         [('feedforward', -10, 0), ('feedforward', -10, 3), ('recorder', 0, 3)])
+def test_a_nice_value_and_a_middleware_priority_reach_their_threads(
+        spawn, tmp_path, feedforward_1ms, name, nice, middleware_priority):
     """A feedforward with ``nice`` -10: every thread (the DDS threads too) at normal
-    scheduling and nice -10; with ``middleware_priority`` 3 its own thread (the process's
-    main thread, tid = pid) so, every Fast DDS thread (named ``dds.*``) SCHED_FIFO 3, and
-    any other thread one of the two (a thread inherits its creator's). Read from the kernel
-    by thread id."""
+    scheduling and nice -10; with ``middleware_priority`` 3 (a feedforward, a recorder) the
+    node's own thread (the process's main thread, tid = pid) at normal scheduling and its
+    nice value, every Fast DDS thread (named ``dds.*``) SCHED_FIFO 3, and any other thread
+    one of the two (a thread inherits its creator's). Read from the kernel by thread id."""
     try:
         os.setpriority(os.PRIO_PROCESS, 0, -1)
         os.setpriority(os.PRIO_PROCESS, 0, 0)
@@ -296,10 +297,15 @@ def test_a_nice_value_reaches_the_threads_of_a_feeder(spawn, tmp_path, feedforwa
     except OSError:
         pytest.skip('a negative nice value or SCHED_FIFO is not permitted here (needs '
                     'CAP_SYS_NICE)')
-    log = open(tmp_path / 'feedforward.log', 'w+', encoding='utf-8')
-    node = spawn(node_cmd('panto_control', 'feedforward', feedforward_file=feedforward_1ms,
-                          dt=0.001, duration=5.0, nice=-10,
-                          middleware_priority=middleware_priority), stdout=log, stderr=log)
+    log = open(tmp_path / f'{name}.log', 'w+', encoding='utf-8')
+    if name == 'recorder':
+        cmd = node_cmd('panto_sim', 'recorder', output=str(tmp_path / 'run.mcap'),
+                       middleware_priority=middleware_priority)
+    else:
+        cmd = node_cmd('panto_control', 'feedforward', feedforward_file=feedforward_1ms,
+                       dt=0.001, duration=5.0, nice=nice,
+                       middleware_priority=middleware_priority)
+    node = spawn(cmd, stdout=log, stderr=log)
 
     def scheduling():
         """{thread id: (name, policy, nice value or SCHED_FIFO priority)}."""
@@ -317,7 +323,7 @@ def test_a_nice_value_reaches_the_threads_of_a_feeder(spawn, tmp_path, feedforwa
                 pass
         return found
 
-    done = 'for the node\'s thread' if middleware_priority else 'nice -10 for every thread'
+    done = 'for the node\'s thread' if middleware_priority else f'nice {nice} for every thread'
     deadline = time.monotonic() + 60
     while time.monotonic() < deadline and node.poll() is None:
         log.seek(0)
@@ -327,14 +333,14 @@ def test_a_nice_value_reaches_the_threads_of_a_feeder(spawn, tmp_path, feedforwa
     log.seek(0)
     assert node.poll() is None, log.read()
     found = scheduling()
-    assert found.pop(node.pid)[1:] == (os.SCHED_OTHER, -10), log.read()
+    assert found.pop(node.pid)[1:] == (os.SCHED_OTHER, nice), log.read()
     dds = {value[1:] for value in found.values() if value[0].startswith('dds.')}
     rest = {value[1:] for value in found.values() if not value[0].startswith('dds.')}
     if middleware_priority:
         assert dds == {(os.SCHED_FIFO, middleware_priority)}, (found, log.read())
-        assert rest <= {(os.SCHED_FIFO, middleware_priority), (os.SCHED_OTHER, -10)}, found
+        assert rest <= {(os.SCHED_FIFO, middleware_priority), (os.SCHED_OTHER, nice)}, found
     else:
-        assert dds | rest == {(os.SCHED_OTHER, -10)}, (found, log.read())
+        assert dds | rest == {(os.SCHED_OTHER, nice)}, (found, log.read())
     node.send_signal(signal.SIGINT)
     node.wait(timeout=30)
 

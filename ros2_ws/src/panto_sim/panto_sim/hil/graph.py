@@ -244,6 +244,18 @@ def peer_scheduling(cfg: RunConfig, spec: ControllerSpec | None = None) -> dict:
     return {'realtime_priority': priority}
 
 
+def observer_scheduling(cfg: RunConfig) -> dict:
+    """The scheduling of a node that only reads the run (recorder): its own thread at normal
+    scheduling (it writes files; SCHED_FIFO is a budget), and in a prioritized realtime run
+    its DDS threads at :func:`peer_priority` ({'middleware_priority': P - 1}, else {}): the
+    simulator writes to its shared-memory port every step, and a receive thread at normal
+    scheduling that holds the port's mutex when preempted blocks the simulator (measured on
+    the elastic line: 316-823 steps of 5281 late by up to 22 ms at normal scheduling, 11-24
+    with the DDS threads at SCHED_FIFO)."""
+    priority = peer_priority(cfg)
+    return {'middleware_priority': priority} if priority else {}
+
+
 #: Marker of the live-view node's lines that ``panto run`` shows (addresses, final count).
 LIVE_ANNOUNCE = 'live view: '
 
@@ -261,7 +273,7 @@ def node_graph(cfg: RunConfig) -> list:
     if recording:
         attachment = spec.attachment(cfg) if spec is not None else None
         recorder = {'output': recording, 'controller': cfg.controller,
-                    'overwrite': bool(cfg.overwrite)}
+                    'overwrite': bool(cfg.overwrite), **observer_scheduling(cfg)}
         if attachment:
             recorder['feedforward_file'] = attachment
         nodes.append(NodeSpec('recorder', 'panto_sim', 'recorder', recorder,
