@@ -284,10 +284,10 @@ def test_realtime_priority_reaches_every_thread_of_the_plant_and_its_feeders(
 def test_a_nice_value_and_a_middleware_priority_reach_their_threads(
         spawn, tmp_path, feedforward_1ms, name, nice, middleware_priority):
     """A feedforward with ``nice`` -10: every thread (the DDS threads too) at normal
-    scheduling and nice -10; with ``middleware_priority`` 3 (a feedforward, a recorder) the
-    node's own thread (the process's main thread, tid = pid) at normal scheduling and its
-    nice value, every Fast DDS thread (named ``dds.*``) SCHED_FIFO 3, and any other thread
-    one of the two (a thread inherits its creator's). Read from the kernel by thread id."""
+    scheduling and nice -10; with ``middleware_priority`` 3 (a feedforward, a recorder)
+    every Fast DDS thread (named ``dds.*``) SCHED_FIFO 3 and every other thread (the node's:
+    the main thread, rclpy's) at normal scheduling and its nice value. Read from the kernel
+    by thread id."""
     try:
         os.setpriority(os.PRIO_PROCESS, 0, -1)
         os.setpriority(os.PRIO_PROCESS, 0, 0)
@@ -323,7 +323,7 @@ def test_a_nice_value_and_a_middleware_priority_reach_their_threads(
                 pass
         return found
 
-    done = 'for the node\'s thread' if middleware_priority else f'nice {nice} for every thread'
+    done = 'for the node\'s' if middleware_priority else f'nice {nice} for every thread'
     deadline = time.monotonic() + 60
     while time.monotonic() < deadline and node.poll() is None:
         log.seek(0)
@@ -338,7 +338,7 @@ def test_a_nice_value_and_a_middleware_priority_reach_their_threads(
     rest = {value[1:] for value in found.values() if not value[0].startswith('dds.')}
     if middleware_priority:
         assert dds == {(os.SCHED_FIFO, middleware_priority)}, (found, log.read())
-        assert rest <= {(os.SCHED_FIFO, middleware_priority), (os.SCHED_OTHER, nice)}, found
+        assert rest == {(os.SCHED_OTHER, nice)}, (found, log.read())
     else:
         assert dds | rest == {(os.SCHED_OTHER, nice)}, (found, log.read())
     node.send_signal(signal.SIGINT)

@@ -245,7 +245,8 @@ def peer_scheduling(cfg: RunConfig, spec: ControllerSpec | None = None) -> dict:
 
 
 def observer_scheduling(cfg: RunConfig) -> dict:
-    """The scheduling of a node that only reads the run (recorder): its own thread at normal
+    """The scheduling of a node that only reads the run (recorder, live view): its own thread
+    at normal
     scheduling (it writes files; SCHED_FIFO is a budget), and in a prioritized realtime run
     its DDS threads at :func:`peer_priority` ({'middleware_priority': P - 1}, else {}): the
     simulator writes to its shared-memory port every step, and a receive thread at normal
@@ -279,7 +280,8 @@ def node_graph(cfg: RunConfig) -> list:
         nodes.append(NodeSpec('recorder', 'panto_sim', 'recorder', recorder,
                               model_parameters=False))
     if cfg.live:     # a best-effort subscriber: the plant waits for it at start, never after
-        nodes.append(NodeSpec('live', 'panto_sim', 'live', dict(cfg.live),
+        nodes.append(NodeSpec('live', 'panto_sim', 'live',
+                              dict(cfg.live, **observer_scheduling(cfg)),
                               model_parameters=False, announce=LIVE_ANNOUNCE))
     line = {'catenary': cfg.catenary} if cfg.catenary != 'eq1' else {}
     # the elastic line follows /contact_force, not the clock (no wake-up per tick)

@@ -28,10 +28,11 @@ from __future__ import annotations
 
 import ctypes
 import os
-import threading
 import time
 
 MCL_CURRENT, MCL_FUTURE = 1, 2
+#: Name prefixes of the middleware's threads (Fast DDS, the default RMW, names its dds.*).
+MIDDLEWARE_THREADS = ('dds.',)
 
 
 def thread_ids() -> list:
@@ -63,19 +64,39 @@ def make_realtime(priority: int) -> list:
                        f'SCHED_FIFO {priority}') + lock_memory()
 
 
+def thread_name(tid: int) -> str:
+    """The name of thread ``tid`` of this process ('' if it ended)."""
+    try:
+        with open(f'/proc/self/task/{tid}/comm', encoding='utf-8') as stream:
+            return stream.read().strip()
+    except OSError:
+        return ''
+
+
+def middleware_thread(tid: int) -> bool:
+    """Whether thread ``tid`` is the middleware's (a name of :data:`MIDDLEWARE_THREADS`)."""
+    return thread_name(tid).startswith(MIDDLEWARE_THREADS)
+
+
 def make_middleware_realtime(priority: int, nice: int) -> list:
-    """SCHED_FIFO ``priority`` for every thread but the calling one (the middleware's: DDS
-    receive, event and watchdog threads, created with the ROS context), memory locked; the
-    calling thread (the node's: its executor and callbacks, and the threads it starts later)
-    at normal scheduling with nice value ``nice``. Returns what could not be done."""
-    own, param = threading.get_native_id(), os.sched_param(priority)
+    """SCHED_FIFO ``priority`` for the middleware's threads (receive, event, watchdog and
+    asynchronous-send threads, created with the ROS context), memory locked; every other
+    thread (the node's: its executor and callbacks, and the threads it starts, which inherit
+    their creator's) at normal scheduling with nice value ``nice``. Returns what could not
+    be done (no middleware thread found is one line)."""
+    param, found = os.sched_param(priority), []
 
     def apply(tid):
-        if tid == own:
-            os.setpriority(os.PRIO_PROCESS, tid, nice)
-        else:
+        if middleware_thread(tid):
+            found.append(tid)
             os.sched_setscheduler(tid, os.SCHED_FIFO, param)
-    return each_thread(apply, f'SCHED_FIFO {priority} or nice {nice}') + lock_memory()
+        else:
+            os.setpriority(os.PRIO_PROCESS, tid, nice)
+    problems = each_thread(apply, f'SCHED_FIFO {priority} or nice {nice}') + lock_memory()
+    if not found:
+        problems.append(f'no middleware thread (named {", ".join(MIDDLEWARE_THREADS)}*: Fast '
+                        f'DDS) in this process')
+    return problems
 
 
 def lock_memory() -> list:
@@ -112,7 +133,7 @@ def middleware_setup(priority: int, nice: int) -> tuple:
     if problems:
         return 'warn', f'realtime set-up incomplete: {"; ".join(problems)}'
     return 'info', (f'SCHED_FIFO priority {priority} for the middleware\'s threads, normal '
-                    f'scheduling at nice {nice} for the node\'s thread, memory locked')
+                    f'scheduling at nice {nice} for the node\'s, memory locked')
 
 
 def nice_setup(nice: int) -> tuple:
