@@ -246,13 +246,12 @@ def peer_scheduling(cfg: RunConfig, spec: ControllerSpec | None = None) -> dict:
 
 def observer_scheduling(cfg: RunConfig) -> dict:
     """The scheduling of a node that only reads the run (recorder, live view): its own thread
-    at normal
-    scheduling (it writes files; SCHED_FIFO is a budget), and in a prioritized realtime run
-    its DDS threads at :func:`peer_priority` ({'middleware_priority': P - 1}, else {}): the
-    simulator writes to its shared-memory port every step, and a receive thread at normal
-    scheduling that holds the port's mutex when preempted blocks the simulator (measured on
-    the elastic line: 316-823 steps of 5281 late by up to 22 ms at normal scheduling, 11-24
-    with the DDS threads at SCHED_FIFO)."""
+    at normal scheduling (it writes files, serves viewers; SCHED_FIFO is a budget), and in a
+    prioritized realtime run its DDS threads at :func:`peer_priority` ({'middleware_priority':
+    P - 1}, else {}): the simulator writes to its shared-memory port every step, and a
+    receive thread at normal scheduling that holds the port's mutex when preempted blocks the
+    simulator (measured on the elastic line, recorded: 316-823 of 5281 steps late, by up to
+    22 ms, at normal scheduling; 3-13 with the DDS threads at SCHED_FIFO)."""
     priority = peer_priority(cfg)
     return {'middleware_priority': priority} if priority else {}
 
