@@ -279,15 +279,14 @@ def test_realtime_priority_reaches_every_thread_of_the_plant_and_its_feeders(
     finish(simulator, logs, timeout=60)
 
 
-@pytest.mark.parametrize('name, nice, middleware_priority',
-                         [('feedforward', -10, 0), ('feedforward', -10, 3), ('recorder', 0, 3)])
-def test_a_nice_value_and_a_middleware_priority_reach_their_threads(
-        spawn, tmp_path, feedforward_1ms, name, nice, middleware_priority):
+@pytest.mark.parametrize('middleware_priority', [0, 3])
+def test_a_nice_value_and_a_middleware_priority_reach_the_threads_of_a_feeder(
+        spawn, tmp_path, feedforward_1ms, middleware_priority):
     """A feedforward with ``nice`` -10: every thread (the DDS threads too) at normal
-    scheduling and nice -10; with ``middleware_priority`` 3 (a feedforward, a recorder)
-    every Fast DDS thread (named ``dds.*``) SCHED_FIFO 3 and every other thread (the node's:
-    the main thread, rclpy's) at normal scheduling and its nice value. Read from the kernel
-    by thread id."""
+    scheduling and nice -10; with ``middleware_priority`` 3 every Fast DDS thread (named
+    ``dds.*``) SCHED_FIFO 3 and every other thread (the node's: the main thread, rclpy's) at
+    normal scheduling and nice -10. Read from the kernel by thread id."""
+    nice = -10
     try:
         os.setpriority(os.PRIO_PROCESS, 0, -1)
         os.setpriority(os.PRIO_PROCESS, 0, 0)
@@ -297,15 +296,10 @@ def test_a_nice_value_and_a_middleware_priority_reach_their_threads(
     except OSError:
         pytest.skip('a negative nice value or SCHED_FIFO is not permitted here (needs '
                     'CAP_SYS_NICE)')
-    log = open(tmp_path / f'{name}.log', 'w+', encoding='utf-8')
-    if name == 'recorder':
-        cmd = node_cmd('panto_sim', 'recorder', output=str(tmp_path / 'run.mcap'),
-                       middleware_priority=middleware_priority)
-    else:
-        cmd = node_cmd('panto_control', 'feedforward', feedforward_file=feedforward_1ms,
-                       dt=0.001, duration=5.0, nice=nice,
-                       middleware_priority=middleware_priority)
-    node = spawn(cmd, stdout=log, stderr=log)
+    log = open(tmp_path / 'feedforward.log', 'w+', encoding='utf-8')
+    node = spawn(node_cmd('panto_control', 'feedforward', feedforward_file=feedforward_1ms,
+                          dt=0.001, duration=5.0, nice=nice,
+                          middleware_priority=middleware_priority), stdout=log, stderr=log)
 
     def scheduling():
         """{thread id: (name, policy, nice value or SCHED_FIFO priority)}."""

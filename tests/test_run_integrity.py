@@ -121,28 +121,6 @@ def test_on_the_elastic_line_a_feedforward_runs_at_a_nice_value_not_sched_fifo()
                for n in lockstep)
 
 
-@pytest.mark.parametrize('observer', ['recorder', 'live'])
-def test_an_observer_of_a_prioritized_run_gets_sched_fifo_for_its_dds_threads_only(
-        tmp_path, observer):
-    """The simulator writes to the recorder's and the live view's shared-memory ports every
-    step: in a realtime run with a priority P their DDS threads get P - 1
-    (``middleware_priority``), their own threads keep normal scheduling; otherwise they get
-    neither."""
-    def scheduling(**kw):
-        nodes = {n.name: n.parameters for n in node_graph(RunConfig(
-            controller='feedforward', record_dir=str(tmp_path), record_name='r',
-            live={'rerun_port': 0}, **kw))}
-        return {key: nodes[observer][key] for key in ('realtime_priority', 'nice',
-                                                      'middleware_priority')
-                if key in nodes[observer]}
-
-    for catenary in ('eq1', 'elastic'):
-        assert scheduling(mode='realtime', realtime_priority=50, catenary=catenary) == \
-            {'middleware_priority': 49}
-    assert scheduling(mode='realtime', realtime_priority=0) == {}
-    assert scheduling(mode='lockstep', realtime_priority=50) == {}
-
-
 def test_a_domain_held_by_another_run_is_refused_with_one_line(tmp_path):
     domain, lock = allocate_domain()
     try:

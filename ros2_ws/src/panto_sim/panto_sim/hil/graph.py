@@ -244,18 +244,6 @@ def peer_scheduling(cfg: RunConfig, spec: ControllerSpec | None = None) -> dict:
     return {'realtime_priority': priority}
 
 
-def observer_scheduling(cfg: RunConfig) -> dict:
-    """The scheduling of a node that only reads the run (recorder, live view): its own thread
-    at normal scheduling (it writes files, serves viewers; SCHED_FIFO is a budget), and in a
-    prioritized realtime run its DDS threads at :func:`peer_priority` ({'middleware_priority':
-    P - 1}, else {}): the simulator writes to its shared-memory port every step, and a
-    receive thread at normal scheduling that holds the port's mutex when preempted blocks the
-    simulator (measured on the elastic line, recorded: 316-823 of 5281 steps late, by up to
-    22 ms, at normal scheduling; 3-13 with the DDS threads at SCHED_FIFO)."""
-    priority = peer_priority(cfg)
-    return {'middleware_priority': priority} if priority else {}
-
-
 #: Marker of the live-view node's lines that ``panto run`` shows (addresses, final count).
 LIVE_ANNOUNCE = 'live view: '
 
@@ -273,14 +261,13 @@ def node_graph(cfg: RunConfig) -> list:
     if recording:
         attachment = spec.attachment(cfg) if spec is not None else None
         recorder = {'output': recording, 'controller': cfg.controller,
-                    'overwrite': bool(cfg.overwrite), **observer_scheduling(cfg)}
+                    'overwrite': bool(cfg.overwrite)}
         if attachment:
             recorder['feedforward_file'] = attachment
         nodes.append(NodeSpec('recorder', 'panto_sim', 'recorder', recorder,
                               model_parameters=False))
     if cfg.live:     # a best-effort subscriber: the plant waits for it at start, never after
-        nodes.append(NodeSpec('live', 'panto_sim', 'live',
-                              dict(cfg.live, **observer_scheduling(cfg)),
+        nodes.append(NodeSpec('live', 'panto_sim', 'live', dict(cfg.live),
                               model_parameters=False, announce=LIVE_ANNOUNCE))
     line = {'catenary': cfg.catenary} if cfg.catenary != 'eq1' else {}
     # the elastic line follows /contact_force, not the clock (no wake-up per tick)

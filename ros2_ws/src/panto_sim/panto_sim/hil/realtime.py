@@ -82,9 +82,10 @@ def make_middleware_realtime(priority: int, nice: int) -> list:
     """SCHED_FIFO ``priority`` for the middleware's threads (receive, event, watchdog and
     asynchronous-send threads, created with the ROS context); every other thread (the
     node's: its executor and callbacks, and the threads it starts, which inherit their
-    creator's) at normal scheduling with nice value ``nice``. Memory is not locked: the
-    node's own threads allocate freely (a recorder's chunks, a viewer's buffers and
-    threads). Returns what could not be done (no middleware thread found is one line)."""
+    creator's) at normal scheduling with nice value ``nice``; memory locked (a page reclaimed
+    and faulted back in while a DDS thread holds a port mutex stalls the realtime writers:
+    measured without the lock, a recorded elastic run 136 ms late at its end). Returns what
+    could not be done (no middleware thread found is one line)."""
     param, found = os.sched_param(priority), []
 
     def apply(tid):
@@ -93,7 +94,7 @@ def make_middleware_realtime(priority: int, nice: int) -> list:
             os.sched_setscheduler(tid, os.SCHED_FIFO, param)
         else:
             os.setpriority(os.PRIO_PROCESS, tid, nice)
-    problems = each_thread(apply, f'SCHED_FIFO {priority} or nice {nice}')
+    problems = each_thread(apply, f'SCHED_FIFO {priority} or nice {nice}') + lock_memory()
     if not found:
         problems.append(f'no middleware thread (named {", ".join(MIDDLEWARE_THREADS)}*: Fast '
                         f'DDS) in this process')
@@ -134,7 +135,7 @@ def middleware_setup(priority: int, nice: int) -> tuple:
     if problems:
         return 'warn', f'realtime set-up incomplete: {"; ".join(problems)}'
     return 'info', (f'SCHED_FIFO priority {priority} for the middleware\'s threads, normal '
-                    f'scheduling at nice {nice} for the node\'s')
+                    f'scheduling at nice {nice} for the node\'s, memory locked')
 
 
 def nice_setup(nice: int) -> tuple:

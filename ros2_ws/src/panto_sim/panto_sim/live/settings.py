@@ -8,7 +8,7 @@ takes them directly.
 from __future__ import annotations
 
 from panto_sim import topics as panto_topics
-from panto_sim.hil.settings import PEER_MIDDLEWARE, NodeParameters, Setting
+from panto_sim.hil.settings import NodeParameters, Setting
 from panto_sim.live.decimate import DISPLAY_RATE
 from panto_sim.live.foxglove_view import DEFAULT_PORT as FOXGLOVE_PORT
 from panto_sim.live.rerun_view import DEFAULT_PORT as RERUN_PORT
@@ -44,7 +44,6 @@ LIVE_SETTINGS = (
             int_range=(1, 100000)),
     Setting('recording_id', '', 'name of the run in the viewer (default: '
             'live_<date>_<time>)'),
-    PEER_MIDDLEWARE,
 )
 #: The live-view node's parameters.
 PARAMETERS = NodeParameters('live', LIVE_SETTINGS, summary='the live view of a run: Rerun '

@@ -35,7 +35,7 @@ from panto_sim.nodes.recorder import import_message_type
 from panto_sim.recording.definitions import cdr_header_step, cdr_stamp_ns
 from panto_sim.recording.reader import FIELDS
 from panto_sim.report.rrd import diagnostic_lines, system_height
-from panto_sim.ros.node_main import apply_realtime_priority, run_node
+from panto_sim.ros.node_main import run_node
 from panto_sim.ros.parameters import declare_node_parameters
 
 #: Marker of the lines ``panto run`` echoes from this node's log.
@@ -103,7 +103,6 @@ class LiveNode(Node):
                 live_qos(topic, s['queue_depth']), raw=True)
         log.info(f'subscribed (best effort, keep last {s["queue_depth"]}) to '
                  f'{", ".join(self.topics)}; showing <= {s["display_rate"]:g} Hz per series')
-        apply_realtime_priority(self, 0, 0, s['middleware_priority'])
 
     @staticmethod
     def _type(topic):

@@ -35,7 +35,7 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 
 from panto_sim import topics as panto_topics
-from panto_sim.hil.settings import PEER_MIDDLEWARE, NodeParameters, Setting
+from panto_sim.hil.settings import NodeParameters, Setting
 from panto_sim.recording.definitions import (
     ATTACHMENT_LIMIT,
     RecordingError,
@@ -46,7 +46,7 @@ from panto_sim.recording.integrity import describe
 from panto_sim.recording.qos import offered_profile, qos_dict
 from panto_sim.recording.session import RecordingSession
 from panto_sim.recording.writer import StorageError
-from panto_sim.ros.node_main import apply_realtime_priority, run_node
+from panto_sim.ros.node_main import run_node
 from panto_sim.ros.parameters import declare_node_parameters
 from panto_sim.ros.qos import profile
 from panto_sim.ros.recorder_gate import ProgressPublisher
@@ -133,7 +133,7 @@ PARAMETERS = NodeParameters('recorder', (
     Setting('attachment_limit', ATTACHMENT_LIMIT, 'largest feedforward file attached; a larger '
             'one is referenced by path and SHA-256; >= 0', 'bytes'),
     Setting('pace_plant', True, 'publish /recorder/progress so that a lockstep simulator never '
-            'runs ahead of this recorder'), PEER_MIDDLEWARE),
+            'runs ahead of this recorder')),
     strict=False, summary='records the panto topics to one MCAP file per run (recording.md)')
 
 
@@ -169,7 +169,6 @@ class RecorderNode(Node):
             f'({self.session.writer.compression or "uncompressed"} chunks, queue '
             f'{"keep all" if self.queue_depth == 0 else f"keep last {self.queue_depth}"}): '
             f'{", ".join(types)}')
-        apply_realtime_priority(self, 0, 0, values['middleware_priority'])
 
     @staticmethod
     def _check(values):

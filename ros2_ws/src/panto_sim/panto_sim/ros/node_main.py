@@ -130,9 +130,9 @@ def apply_realtime_priority(node, priority: int, nice: int = 0,
 
     The values of the node's ``realtime_priority``, ``nice`` and ``middleware_priority``
     (:data:`panto_sim.hil.settings.PEER_PRIORITY`, :data:`~panto_sim.hil.settings.PEER_NICE`,
-    :data:`~panto_sim.hil.settings.PEER_MIDDLEWARE`); with SCHED_FIFO for every thread memory
-    is locked too (:mod:`panto_sim.hil.realtime`; threads created later inherit their
-    creator's policy and nice value). What could not be done is one warning.
+    :data:`~panto_sim.hil.settings.PEER_MIDDLEWARE`); with SCHED_FIFO memory is locked too
+    (:mod:`panto_sim.hil.realtime`; threads created later inherit their creator's policy and
+    nice value). What could not be done is one warning.
     """
     if priority > 0:
         level, text = realtime_setup(priority)
