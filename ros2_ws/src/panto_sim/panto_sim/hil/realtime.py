@@ -12,8 +12,16 @@ SCHED_FIFO is a budget. A core whose SCHED_FIFO threads leave its normal tasks l
 ``sched_rt_runtime_us`` = 950000 likewise): every realtime thread on that core stops for
 ~50 ms. The kernel places SCHED_FIFO threads by priority, not by load, so the realtime
 processes of a run must take well under the machine's cores. A node that publishes ahead
-of the clock by more than such a stop (the feedforward's lookahead) therefore runs at normal
-scheduling with a negative nice value (:func:`make_nice`) instead.
+of the clock by more than such a stop (the feedforward's lookahead) therefore runs its own
+thread at normal scheduling with a negative nice value (:func:`make_nice`).
+
+Its middleware threads stay SCHED_FIFO (:func:`make_middleware_realtime`): Fast DDS's
+shared-memory transport guards each participant's receive port with an interprocess mutex
+without priority inheritance, taken by every writer to that participant and by its receive
+thread. A receive thread at normal scheduling, preempted by a CPU-bound process while it
+holds the mutex, stops every realtime writer to it (measured: the simulator blocked 2-6 ms
+in publishing /clock, the feedforward's receive thread runnable but not running). The
+middleware's threads take little CPU, so SCHED_FIFO for them costs no budget.
 """
 
 from __future__ import annotations
@@ -23,6 +31,8 @@ import os
 import time
 
 MCL_CURRENT, MCL_FUTURE = 1, 2
+#: Name prefixes of the middleware's threads (Fast DDS, the default RMW, names its dds.*).
+MIDDLEWARE_THREADS = ('dds.',)
 
 
 def thread_ids() -> list:
@@ -50,15 +60,56 @@ def make_realtime(priority: int) -> list:
     Needs root or CAP_SYS_NICE (and CAP_IPC_LOCK or a large RLIMIT_MEMLOCK for mlockall).
     """
     param = os.sched_param(priority)
-    problems = each_thread(lambda tid: os.sched_setscheduler(tid, os.SCHED_FIFO, param),
-                           f'SCHED_FIFO {priority}')
+    return each_thread(lambda tid: os.sched_setscheduler(tid, os.SCHED_FIFO, param),
+                       f'SCHED_FIFO {priority}') + lock_memory()
+
+
+def thread_name(tid: int) -> str:
+    """The name of thread ``tid`` of this process ('' if it ended)."""
+    try:
+        with open(f'/proc/self/task/{tid}/comm', encoding='utf-8') as stream:
+            return stream.read().strip()
+    except OSError:
+        return ''
+
+
+def middleware_thread(tid: int) -> bool:
+    """Whether thread ``tid`` is the middleware's (a name of :data:`MIDDLEWARE_THREADS`)."""
+    return thread_name(tid).startswith(MIDDLEWARE_THREADS)
+
+
+def make_middleware_realtime(priority: int, nice: int) -> list:
+    """SCHED_FIFO ``priority`` for the middleware's threads (receive, event, watchdog and
+    asynchronous-send threads, created with the ROS context); every other thread (the
+    node's: its executor and callbacks, and the threads it starts, which inherit their
+    creator's) at normal scheduling with nice value ``nice``; memory locked (a page reclaimed
+    and faulted back in while a DDS thread holds a port mutex stalls the realtime writers:
+    measured without the lock, a recorded elastic run 136 ms late at its end). Returns what
+    could not be done (no middleware thread found is one line)."""
+    param, found = os.sched_param(priority), []
+
+    def apply(tid):
+        if middleware_thread(tid):
+            found.append(tid)
+            os.sched_setscheduler(tid, os.SCHED_FIFO, param)
+        else:
+            os.setpriority(os.PRIO_PROCESS, tid, nice)
+    problems = each_thread(apply, f'SCHED_FIFO {priority} or nice {nice}') + lock_memory()
+    if not found:
+        problems.append(f'no middleware thread (named {", ".join(MIDDLEWARE_THREADS)}*: Fast '
+                        f'DDS) in this process')
+    return problems
+
+
+def lock_memory() -> list:
+    """``mlockall`` (current and future pages); what could not be done, one line."""
     try:
         libc = ctypes.CDLL(None, use_errno=True)
         if libc.mlockall(MCL_CURRENT | MCL_FUTURE) != 0:
-            problems.append(f'mlockall: {os.strerror(ctypes.get_errno())}')
+            return [f'mlockall: {os.strerror(ctypes.get_errno())}']
     except (OSError, AttributeError) as exc:
-        problems.append(f'mlockall: {exc}')
-    return problems
+        return [f'mlockall: {exc}']
+    return []
 
 
 def make_nice(nice: int) -> list:
@@ -76,6 +127,15 @@ def realtime_setup(priority: int) -> tuple:
     if problems:
         return 'warn', f'realtime set-up incomplete: {"; ".join(problems)}'
     return 'info', f'SCHED_FIFO priority {priority} for every thread, memory locked'
+
+
+def middleware_setup(priority: int, nice: int) -> tuple:
+    """:func:`make_middleware_realtime` and its report: ('info' or 'warn', one line) to log."""
+    problems = make_middleware_realtime(priority, nice)
+    if problems:
+        return 'warn', f'realtime set-up incomplete: {"; ".join(problems)}'
+    return 'info', (f'SCHED_FIFO priority {priority} for the middleware\'s threads, normal '
+                    f'scheduling at nice {nice} for the node\'s, memory locked')
 
 
 def nice_setup(nice: int) -> tuple:
