@@ -82,10 +82,9 @@ def make_middleware_realtime(priority: int, nice: int) -> list:
     """SCHED_FIFO ``priority`` for the middleware's threads (receive, event, watchdog and
     asynchronous-send threads, created with the ROS context); every other thread (the
     node's: its executor and callbacks, and the threads it starts, which inherit their
-    creator's) at normal scheduling with nice value ``nice``; memory locked (a page reclaimed
-    and faulted back in while a DDS thread holds a port mutex stalls the realtime writers:
-    measured without the lock, a recorded elastic run 136 ms late at its end). Returns what
-    could not be done (no middleware thread found is one line)."""
+    creator's) at normal scheduling with nice value ``nice``; memory locked, as with
+    :func:`make_realtime` (no page fault in a realtime thread, which may hold a port mutex).
+    Returns what could not be done (no middleware thread found is one line)."""
     param, found = os.sched_param(priority), []
 
     def apply(tid):
@@ -121,21 +120,24 @@ def make_nice(nice: int) -> list:
     return each_thread(lambda tid: os.setpriority(os.PRIO_PROCESS, tid, nice), f'nice {nice}')
 
 
-def realtime_setup(priority: int) -> tuple:
-    """:func:`make_realtime` and its report: ('info' or 'warn', one line) to log."""
-    problems = make_realtime(priority)
+def _report(problems: list, done: str) -> tuple:
+    """('warn', what could not be done) or ('info', ``done``): one line to log."""
     if problems:
         return 'warn', f'realtime set-up incomplete: {"; ".join(problems)}'
-    return 'info', f'SCHED_FIFO priority {priority} for every thread, memory locked'
+    return 'info', done
+
+
+def realtime_setup(priority: int) -> tuple:
+    """:func:`make_realtime` and its report: ('info' or 'warn', one line) to log."""
+    return _report(make_realtime(priority),
+                   f'SCHED_FIFO priority {priority} for every thread, memory locked')
 
 
 def middleware_setup(priority: int, nice: int) -> tuple:
     """:func:`make_middleware_realtime` and its report: ('info' or 'warn', one line) to log."""
-    problems = make_middleware_realtime(priority, nice)
-    if problems:
-        return 'warn', f'realtime set-up incomplete: {"; ".join(problems)}'
-    return 'info', (f'SCHED_FIFO priority {priority} for the middleware\'s threads, normal '
-                    f'scheduling at nice {nice} for the node\'s, memory locked')
+    return _report(make_middleware_realtime(priority, nice),
+                   f'SCHED_FIFO priority {priority} for the middleware\'s threads, normal '
+                   f'scheduling at nice {nice} for the node\'s, memory locked')
 
 
 def nice_setup(nice: int) -> tuple:

@@ -124,9 +124,9 @@ def _subscribers(node, topic: str) -> str:
 def apply_realtime_priority(node, priority: int, nice: int = 0,
                             middleware_priority: int = 0) -> None:
     """Give every thread of the node's process SCHED_FIFO ``priority`` if above 0; else the
-    middleware's threads SCHED_FIFO ``middleware_priority`` and the calling (node's) thread
-    the nice value ``nice`` if ``middleware_priority`` is above 0; else every thread the nice
-    value ``nice`` if not 0.
+    middleware's threads SCHED_FIFO ``middleware_priority`` and every other thread (the
+    node's) the nice value ``nice`` if ``middleware_priority`` is above 0; else every thread
+    the nice value ``nice`` if not 0.
 
     The values of the node's ``realtime_priority``, ``nice`` and ``middleware_priority``
     (:data:`panto_sim.hil.settings.PEER_PRIORITY`, :data:`~panto_sim.hil.settings.PEER_NICE`,
